@@ -23,6 +23,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from sb3_meta.common.io import atomic_write_text, save_figure
+
 __all__ = ["main"]
 
 
@@ -32,8 +34,17 @@ def _set_threads(n: int) -> None:
     th.set_num_threads(n)
 
 
-def plot_navigation_trajectories(model: Any, tasks: Sequence[Any], path: str, n_steps: int = 1, episodes: int = 10) -> str:
-    """Draw, for each goal, the deterministic trajectory of the meta-policy and of the policy adapted to it."""
+def plot_navigation_trajectories(
+    model: Any, tasks: Sequence[Any], path: str, adapt_steps: Sequence[int] = (1, 2), episodes: int = 20
+) -> str:
+    """Draw, for each goal, the deterministic path of the meta-policy and of the policies adapted to it.
+
+    :param model: a meta-trained MetaTRPO / MetaPPO model
+    :param tasks: the goals (one panel each)
+    :param path: the PNG to write
+    :param adapt_steps: draw the path after each of these numbers of inner steps
+    :param episodes: episodes per inner step
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -55,12 +66,15 @@ def plot_navigation_trajectories(model: Any, tasks: Sequence[Any], path: str, n_
                 break
         return np.array(points)
 
+    colors = ["tab:blue", "tab:green", "tab:purple", "tab:orange"]
     figure, axes = plt.subplots(1, len(tasks), figsize=(3.2 * len(tasks), 3.4), squeeze=False)
     for ax, task in zip(axes[0], tasks):
-        adapted = model.adapt(task=task, n_steps=n_steps, episodes=episodes)
-        before, after = trajectory(model, task), trajectory(adapted, task)
+        before = trajectory(model, task)
         ax.plot(before[:, 0], before[:, 1], "-", color="tab:gray", label="before adaptation")
-        ax.plot(after[:, 0], after[:, 1], "-", color="tab:blue", label=f"after {n_steps} step")
+        for i, n_steps in enumerate(adapt_steps):
+            after = trajectory(model.adapt(task=task, n_steps=n_steps, episodes=episodes), task)
+            label = f"after {n_steps} step{'s' if n_steps > 1 else ''}"
+            ax.plot(after[:, 0], after[:, 1], "-", color=colors[i % len(colors)], label=label)
         ax.plot(*task.goal, "*", color="tab:red", markersize=14, label="goal")
         ax.plot(0, 0, "o", color="black", markersize=4)
         ax.set_xlim(-0.6, 0.6)
@@ -68,9 +82,9 @@ def plot_navigation_trajectories(model: Any, tasks: Sequence[Any], path: str, n_
         ax.set_aspect("equal")
         ax.grid(alpha=0.3)
     axes[0][0].legend(loc="lower left", fontsize=7)
-    figure.suptitle("MetaTRPO on 2D navigation: held-out goals")
+    figure.suptitle(f"{type(model).__name__} on 2D navigation: deterministic paths to held-out goals")
     figure.tight_layout()
-    figure.savefig(path, dpi=110)
+    save_figure(figure, path, dpi=110)
     plt.close(figure)
     return path
 
@@ -103,27 +117,82 @@ def demo(args: argparse.Namespace) -> int:
         f"Meta-training MetaTRPO on 2D navigation: {args.iterations} meta-iterations of {meta_batch_size} tasks x "
         f"{episodes} episodes (H=100), {steps_per_iteration} env steps each."
     )
-    test_env = sb3_meta.Navigation2DEnv(n_envs=args.test_tasks * episodes, seed=args.seed + 1, split="test")
-    before = evaluate_adaptation(model, test_env, n_tasks=args.test_tasks, adapt_steps=(0, 1, 2), seed=args.seed)
+    # MAML's Table 4 protocol: per goal and step, every path of a 4,000-timestep batch over 40 sub-envs
+    test_env = sb3_meta.Navigation2DEnv(n_envs=args.test_tasks * 40, seed=args.seed + 1, split="test")
+    goals = test_env.sample_tasks(args.test_tasks, seed=args.seed)
+    protocol: dict[str, Any] = {"tasks": goals, "adapt_steps": (0, 1, 2, 3), "batch_timesteps": 4000}
+    before = evaluate_adaptation(model, test_env, **protocol)
     start = time.perf_counter()
     model.learn(args.iterations * steps_per_iteration, progress_bar=not args.no_progress_bar)
     elapsed = time.perf_counter() - start
-    after = evaluate_adaptation(model, test_env, n_tasks=args.test_tasks, adapt_steps=(0, 1, 2), seed=args.seed)
+    after = evaluate_adaptation(model, test_env, **protocol)
     print(f"\nMeta-training took {elapsed:.0f} s ({elapsed / args.iterations:.2f} s per meta-iteration).")
     print(f"\nHeld-out goals, before meta-training:\n{before.table()}")
     print(f"\nHeld-out goals, after meta-training:\n{after.table()}")
     print(
-        f"\nReturn on held-out goals: {after.mean_return(0):.2f} before adaptation, "
-        f"{after.mean_return(1):.2f} after 1 step, {after.mean_return(2):.2f} after 2 steps "
-        "(MAML paper, Table 4, after 500 iterations: -40.41 / -11.68 / -3.33)."
+        f"\nReturn on {len(goals)} held-out goals: {after.mean_return(0):.2f} before adaptation, "
+        + ", ".join(f"{after.mean_return(k):.2f} after {k} step{'s' if k > 1 else ''}" for k in (1, 2, 3))
+        + " (MAML paper, Table 4, after 500 iterations: -40.41 / -11.68 / -3.33 / -3.23)."
     )
     if args.plot:
         tasks = test_env.sample_tasks(4, seed=args.seed + 2)
-        print(f"Trajectories before/after adaptation: {plot_navigation_trajectories(model, tasks, args.plot)}")
+        print(f"Paths before and after 1 and 2 adaptation steps: {plot_navigation_trajectories(model, tasks, args.plot)}")
     if args.save:
         model.save(args.save)
         print(f"Model saved to {args.save}")
     return 0
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    return _int_at_least(text, 1)
+
+
+def non_negative_int(text: str) -> int:
+    """argparse type: an integer >= 0."""
+    return _int_at_least(text, 0)
+
+
+def _int_at_least(text: str, minimum: int) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < minimum:
+        raise argparse.ArgumentTypeError(f"must be {'positive' if minimum == 1 else f'at least {minimum}'}, got {value}")
+    return value
+
+
+def positive_float(text: str) -> float:
+    """argparse type: a finite number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a finite positive number, got {text}")
+    return value
+
+
+def fraction(text: str) -> float:
+    """argparse type: a number in (0, 1]."""
+    value = positive_float(text)
+    if value > 1:
+        raise argparse.ArgumentTypeError(f"must be in (0, 1], got {text}")
+    return value
+
+
+def device(text: str) -> str:
+    """argparse type: a torch device name (``cpu``, ``cuda``, ``cuda:1``, ``mps``, ``auto``)."""
+    import torch as th
+
+    if text == "auto":
+        return text
+    try:
+        th.device(text)
+    except RuntimeError:
+        raise argparse.ArgumentTypeError(f"unknown torch device {text!r} (accepted: auto, cpu, cuda, cuda:N, mps)") from None
+    return text
 
 
 class UsageError(ValueError):
@@ -166,7 +235,7 @@ def plot_adaptation(result: Any, path: str, title: str) -> str:
     result.plot(ax=right, metric="success")
     figure.suptitle(title)
     figure.tight_layout()
-    figure.savefig(path, dpi=110)
+    save_figure(figure, path, dpi=110)
     plt.close(figure)
     return path
 
@@ -195,8 +264,18 @@ def evaluate(args: argparse.Namespace) -> int:
     env = run.make_env(n_envs=args.n_envs, split=args.split, seed=args.seed)
     model = run.load_model(env=env, load_best=args.load_best, checkpoint=args.load_checkpoint, device=args.device)
     steps = tuple(args.adapt_steps) if args.adapt_steps else tuple(range(int(getattr(model, "inner_steps", 1)) + 1))
+    if args.episodes is not None and args.batch_timesteps is not None:
+        raise UsageError("evaluate takes --episodes or --batch-timesteps, not both.")
     result = evaluate_adaptation(
-        model, env, split=args.split, n_tasks=args.n_tasks, adapt_steps=steps, episodes_per_task=args.episodes, seed=args.seed
+        model,
+        env,
+        split=args.split,
+        n_tasks=args.n_tasks,
+        adapt_steps=steps,
+        episodes_per_task=args.episodes,
+        seed=args.seed,
+        batch_timesteps=args.batch_timesteps,
+        inner_lr=args.inner_lr,
     )
     model_path = run.model_path(args.load_best, args.load_checkpoint)
     print(f"{run.algo} on {run.env_id}, {model_path}: {args.split} tasks, meta-test protocol")
@@ -208,6 +287,9 @@ def evaluate(args: argparse.Namespace) -> int:
         "split": args.split,
         "seed": args.seed,
         "episodes_per_task": result.episodes_per_task,
+        "protocol": result.protocol,
+        "batch_timesteps": result.batch_timesteps,
+        "step_sizes": result.step_sizes,
         "n_tasks": len(result.tasks),
         "rows": result.summary(),
     }
@@ -217,7 +299,13 @@ def evaluate(args: argparse.Namespace) -> int:
         name, task_name = benchmark
         horizon = run.env_kwargs.get("max_episode_steps")  # MetaWorld's 500 unless training used another
         scores = metaworld_evaluate(
-            model, name, task_name, num_evals=args.metaworld_evals, max_episode_steps=horizon, seed=args.seed
+            model,
+            name,
+            task_name,
+            num_evals=args.metaworld_evals,
+            max_episode_steps=horizon,
+            seed=args.seed,
+            inner_lr=args.inner_lr,
         )
         print(
             f"\nMetaWorld's metalearning_evaluation ({name}{'' if task_name is None else ' ' + task_name}, "
@@ -235,7 +323,7 @@ def evaluate(args: argparse.Namespace) -> int:
     if plot_path:
         print(f"Plot: {plot_adaptation(result, plot_path, f'{run.algo} on {run.env_id} ({args.split} tasks)')}")
     if args.json:
-        Path(args.json).write_text(json.dumps(summary, indent=2))
+        atomic_write_text(args.json, json.dumps(summary, indent=2))
         print(f"Summary: {args.json}")
     env.close()
     return 0
@@ -291,7 +379,7 @@ def plot(args: argparse.Namespace) -> int:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     figure.tight_layout()
-    figure.savefig(args.output, dpi=110)
+    save_figure(figure, args.output, dpi=110)
     plt.close(figure)
     print(f"Plot: {args.output}")
     return 0
@@ -301,15 +389,15 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m sb3_meta", description="sb3_meta: meta-RL for Stable-Baselines3.")
     commands = parser.add_subparsers(dest="command", required=True)
     demo_parser = commands.add_parser("demo", help="meta-train MetaTRPO on 2D navigation and meta-test it")
-    demo_parser.add_argument("--iterations", type=int, default=60, help="meta-iterations (default: 60)")
-    demo_parser.add_argument("--meta-batch-size", type=int, default=20)
-    demo_parser.add_argument("--episodes-per-task", type=int, default=20)
+    demo_parser.add_argument("--iterations", type=positive_int, default=60, help="meta-iterations (default: 60)")
+    demo_parser.add_argument("--meta-batch-size", type=positive_int, default=20)
+    demo_parser.add_argument("--episodes-per-task", type=positive_int, default=20)
     demo_parser.add_argument(
-        "--hvp-subsample", type=float, default=0.25, help="fraction of tasks in MetaTRPO's Hessian-vector products"
+        "--hvp-subsample", type=fraction, default=0.25, help="fraction of tasks in MetaTRPO's Hessian-vector products"
     )
-    demo_parser.add_argument("--test-tasks", type=int, default=40, help="held-out goals to meta-test on")
+    demo_parser.add_argument("--test-tasks", type=positive_int, default=40, help="held-out goals to meta-test on")
     demo_parser.add_argument("--seed", type=int, default=0)
-    demo_parser.add_argument("--num-threads", type=int, default=1, help="torch threads (1 is fastest on small CPUs)")
+    demo_parser.add_argument("--num-threads", type=positive_int, default=1, help="torch threads (1 is fastest on small CPUs)")
     demo_parser.add_argument("--plot", default="demo_trajectories.png", help="trajectory plot path ('' for none)")
     demo_parser.add_argument("--save", default="", help="save the model to this path")
     demo_parser.add_argument("--no-progress-bar", action="store_true")
@@ -328,25 +416,40 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate_parser.add_argument("--algo", help="with --env: find the run in -f LOG_FOLDER instead")
     evaluate_parser.add_argument("--env", help="env id of the run")
     evaluate_parser.add_argument("-f", "--log-folder", default="logs", help="log folder (default: logs)")
-    evaluate_parser.add_argument("--exp-id", type=int, default=0, help="run id (default 0: the latest)")
+    evaluate_parser.add_argument("--exp-id", type=non_negative_int, default=0, help="run id (default 0: the latest)")
     evaluate_parser.add_argument("--load-best", action="store_true", help="best_model.zip instead of the final model")
-    evaluate_parser.add_argument("--load-checkpoint", type=int, help="rl_model_<N>_steps.zip instead of the final model")
+    evaluate_parser.add_argument(
+        "--load-checkpoint", type=non_negative_int, help="rl_model_<N>_steps.zip instead of the final model"
+    )
     evaluate_parser.add_argument("--split", default="test", choices=["test", "train"], help="task split (default: test)")
-    evaluate_parser.add_argument("--n-tasks", type=int, default=10, help="tasks to meta-test on (MAML's Table 4: 40)")
+    evaluate_parser.add_argument("--n-tasks", type=positive_int, default=10, help="tasks to meta-test on (MAML's Table 4: 40)")
     evaluate_parser.add_argument(
-        "--adapt-steps", type=int, nargs="+", help="adaptation steps to report (default: 0..inner_steps)"
+        "--adapt-steps", type=non_negative_int, nargs="+", help="adaptation steps to report (default: 0..inner_steps)"
     )
     evaluate_parser.add_argument(
-        "--episodes", type=int, help="episodes per task and step (default: the model's episodes_per_task)"
+        "--episodes", type=positive_int, help="episodes per task and step (default: the model's episodes_per_task)"
     )
-    evaluate_parser.add_argument("--n-envs", type=int, help="sub-envs (default: as in training)")
+    evaluate_parser.add_argument(
+        "--batch-timesteps",
+        type=positive_int,
+        help="MAML's Table 4 protocol instead of --episodes: the paths of a batch of this many timesteps per task and step",
+    )
+    evaluate_parser.add_argument(
+        "--inner-lr",
+        type=positive_float,
+        nargs="+",
+        help="test-time step sizes, one per step, the last repeating (default: the model's, MAML's alpha then alpha/2)",
+    )
+    evaluate_parser.add_argument("--n-envs", type=positive_int, help="sub-envs (default: as in training)")
     evaluate_parser.add_argument("--seed", type=int, default=0, help="seeds the task draw and the env")
     evaluate_parser.add_argument("--plot", help="plot path (default: <folder>/adaptation.png; '' for none)")
     evaluate_parser.add_argument("--json", help="also write the numbers to this JSON file")
     evaluate_parser.add_argument("--metaworld", action="store_true", help="also run MetaWorld's metalearning_evaluation")
-    evaluate_parser.add_argument("--metaworld-evals", type=int, default=2, help="MetaWorld evaluation rounds (default: 2)")
-    evaluate_parser.add_argument("--device", default="cpu")
-    evaluate_parser.add_argument("--num-threads", type=int, default=1, help="torch threads")
+    evaluate_parser.add_argument(
+        "--metaworld-evals", type=positive_int, default=2, help="MetaWorld evaluation rounds (default: 2)"
+    )
+    evaluate_parser.add_argument("--device", type=device, default="cpu", help="torch device (default: cpu)")
+    evaluate_parser.add_argument("--num-threads", type=positive_int, default=1, help="torch threads")
     evaluate_parser.set_defaults(func=evaluate)
 
     plot_parser = commands.add_parser("plot", help="learning curves across seeds (mean ± std)")
@@ -363,7 +466,9 @@ def build_parser() -> argparse.ArgumentParser:
     plot_parser.add_argument("--key", default="meta/post_adaptation_return", help="progress.csv column to plot")
     plot_parser.add_argument("--x", default="time/total_timesteps", help="progress.csv column of the x axis")
     plot_parser.add_argument("--metric", default="return", choices=["return", "success"], help="with --source eval")
-    plot_parser.add_argument("--adapt-steps", type=int, help="with --source eval: after this many steps (default: the most)")
+    plot_parser.add_argument(
+        "--adapt-steps", type=non_negative_int, help="with --source eval: after this many steps (default: the most)"
+    )
     plot_parser.add_argument("--smooth", type=float, default=0.0, help="exponential smoothing in [0, 1) (thesis: 0.8)")
     plot_parser.add_argument("-o", "--output", default="learning_curves.png", help="plot path")
     plot_parser.set_defaults(func=plot)

@@ -158,7 +158,8 @@ def _expected_chain(model, batches_of_episodes: list[list[list[Episode]]]) -> di
         for eps in batches_of_episodes
     ]
     params = {k: v.detach() for k, v in model.functional.parameters().items()}
-    return model.adapt_parameters(params, batches, create_graph=False)[0][-1]
+    # test-time step sizes: MAML's alpha, then alpha / 2
+    return model.adapt_parameters(params, batches, create_graph=False, step_sizes=model.step_size_schedule())[0][-1]
 
 
 def test_adapt_runs_the_models_inner_loop_on_metaworlds_episodes(model) -> None:

@@ -233,7 +233,7 @@ def test_bad_input():
         MetaPPO("MlpPolicy", "CartPole-v1")
     for kwargs, message in [
         ({"inner_steps": 0}, "inner_steps must be a positive integer"),
-        ({"inner_lr": 0.0}, "inner_lr must be positive"),
+        ({"inner_lr": 0.0}, "inner_lr must be a finite number > 0"),
         ({"episodes_per_task": 0}, "episodes_per_task must be a positive integer"),
         ({"meta_batch_size": 0}, "meta_batch_size must be a positive integer"),
         ({"adapt": "body"}, "accepted values are 'all'"),

@@ -37,20 +37,24 @@ def test_fresh_env_resets():
     np.testing.assert_array_equal(obs, [0.0, 0.0])
 
 
-def test_dynamics_reward_and_termination():
-    env = Navigation2D()
+@pytest.mark.parametrize("normalize_actions", [True, False])
+def test_dynamics_reward_and_termination(normalize_actions):
+    # MAML's code: the policy acts in [-1, 1], the point moves by clip(0.1 a); the raw variant moves by clip(a)
+    scale = 10.0 if normalize_actions else 1.0
+    env = Navigation2D(normalize_actions=normalize_actions)
+    assert env.action_space.high[0] == pytest.approx(0.1 * scale)
     env.set_task(GoalTask((0.25, 0.0)))
     env.reset()
-    obs, reward, terminated, _truncated, info = env.step(np.array([0.5, 0.0]))  # clipped to 0.1
+    obs, reward, terminated, _truncated, info = env.step(np.array([0.5, 0.0]) * scale)  # clipped to 0.1
     np.testing.assert_allclose(obs, [0.1, 0.0])
     assert reward == pytest.approx(-0.15)
-    env.step(np.array([0.1, 0.0]))
-    _, reward, terminated, _, info = env.step(np.array([0.05, 0.0]))
-    assert terminated and info["success"] == 1.0 and reward == pytest.approx(0.0, abs=1e-12)
-    squared = Navigation2D(reward="squared_distance")
+    env.step(np.array([0.1, 0.0]) * scale)
+    _, reward, terminated, _, info = env.step(np.array([0.05, 0.0]) * scale)
+    assert terminated and info["success"] == 1.0 and reward == pytest.approx(0.0, abs=1e-6)
+    squared = Navigation2D(reward="squared_distance", normalize_actions=normalize_actions)
     squared.set_task(GoalTask((0.25, 0.0)))
     squared.reset()
-    assert squared.step(np.array([0.1, 0.0]))[1] == pytest.approx(-(0.15**2))
+    assert squared.step(np.array([0.1, 0.0]) * scale)[1] == pytest.approx(-(0.15**2))
     with pytest.raises(ValueError, match="accepted values"):
         Navigation2D(reward="manhattan")
 
@@ -65,7 +69,7 @@ def test_horizon():
 
 def test_set_task_changes_mdp():
     env = Navigation2D()
-    actions = [np.array([0.1, 0.1])] * 10
+    actions = [np.array([1.0, 1.0])] * 10
     env.set_task(GoalTask((0.4, 0.4)))
     near = rollout_return(env, actions)
     env.set_task(GoalTask((-0.4, -0.4)))
@@ -79,11 +83,13 @@ def test_pickle_env():
     assert pickle.loads(pickle.dumps(env)).get_task() == GoalTask((0.1, 0.2))
 
 
-def test_native_vec_env_matches_dummy_vec_env():
+@pytest.mark.parametrize("normalize_actions", [True, False])
+def test_native_vec_env_matches_dummy_vec_env(normalize_actions):
     n_envs = 5
     tasks = Navigation2D().sample_tasks(n_envs, seed=1)
-    native = Navigation2DVecEnv(n_envs)
-    dummy = DummyVecEnv([Navigation2D for _ in range(n_envs)])
+    native = Navigation2DVecEnv(n_envs, normalize_actions=normalize_actions)
+    dummy = DummyVecEnv([lambda: Navigation2D(normalize_actions=normalize_actions) for _ in range(n_envs)])
+    assert native.action_space == dummy.action_space
     for i, task in enumerate(tasks):
         native.env_method("set_task", task, indices=i)
         dummy.env_method("set_task", task, indices=i)
@@ -91,7 +97,7 @@ def test_native_vec_env_matches_dummy_vec_env():
     np.testing.assert_allclose(native.reset(), dummy.reset())
     rng = np.random.default_rng(0)
     for _ in range(250):
-        actions = rng.uniform(-0.15, 0.15, size=(n_envs, 2)).astype(np.float32)
+        actions = (rng.uniform(-1.5, 1.5, size=(n_envs, 2)) * (1.0 if normalize_actions else 0.1)).astype(np.float32)
         obs_n, rew_n, done_n, info_n = native.step(actions)
         obs_d, rew_d, done_d, info_d = dummy.step(actions)
         np.testing.assert_allclose(obs_n, obs_d, atol=1e-6)

@@ -23,7 +23,7 @@ def test_tasks_are_routed_to_sub_envs(vec_env_cls):
         env.reset()
         # Move right: the first goal lies on the way, the third behind, so the returns are ordered.
         for _ in range(100):
-            env.step(np.tile([0.1, 0.0], (3, 1)).astype(np.float32))
+            env.step(np.tile([1.0, 0.0], (3, 1)).astype(np.float32))
         by_task = env.episodes_by_task()
         assert set(by_task) == set(tasks)
         returns = {task: episodes[0].episode_return for task, episodes in by_task.items()}
@@ -38,7 +38,7 @@ def test_episode_bookkeeping_and_success():
     env.set_tasks([GoalTask((0.2, 0.0)), GoalTask((-0.3, 0.3))])
     env.reset()
     for _ in range(3):
-        env.step(np.tile([0.1, 0.0], (2, 1)).astype(np.float32))
+        env.step(np.tile([1.0, 0.0], (2, 1)).astype(np.float32))
     episodes = env.pop_episodes()
     assert len(episodes) == 1
     assert episodes[0].success and episodes[0].length == 2 and not episodes[0].truncated
@@ -112,7 +112,7 @@ def test_collect_episodes_gives_each_task_its_episodes(n_envs):
 
     def make_actor(assignment):
         seen.append(assignment.copy())
-        return lambda obs: np.tile([0.1, 0.0], (len(obs), 1)).astype(np.float32)
+        return lambda obs: np.tile([1.0, 0.0], (len(obs), 1)).astype(np.float32)
 
     episodes, env_time = collect_episodes(env, tasks, 3, make_actor)
     assert env_time > 0 and [len(e) for e in episodes] == [3, 3, 3, 3]

@@ -12,6 +12,7 @@ import torch as th
 from gymnasium import spaces
 
 from sb3_meta.common.baselines import discounted_returns, fit_linear_baseline, gae_advantages
+from sb3_meta.common.checks import check_count
 
 if TYPE_CHECKING:
     from sb3_meta.vec_env import TaskVecEnv
@@ -34,10 +35,12 @@ class Episode:
 
 @dataclass
 class EpisodeBatch:
-    """Episodes of T tasks, E per task, padded to the longest length H.
+    """Episodes of T tasks, up to E per task, padded to the longest length H.
 
     ``observations (T, E, H, d)``, ``actions (T, E, H, A)`` (``(T, E, H)`` for Discrete),
-    ``rewards``, ``mask`` (1 on real steps), ``advantages`` and ``returns`` ``(T, E, H)``.
+    ``rewards``, ``mask`` (1 on real steps), ``advantages`` and ``returns`` ``(T, E, H)``;
+    ``success`` and ``episode_mask`` (1 for real episodes) ``(T, E)``. Tasks with fewer than E
+    episodes (MAML's fixed-timestep batches) are padded with empty episodes.
     """
 
     observations: th.Tensor
@@ -45,16 +48,17 @@ class EpisodeBatch:
     rewards: th.Tensor
     mask: th.Tensor
     success: th.Tensor
+    episode_mask: th.Tensor
     advantages: th.Tensor | None = None
     returns: th.Tensor | None = None
     baseline_explained_variance: float = float("nan")
 
     @classmethod
     def from_episodes(cls, episodes: Sequence[Sequence[Episode]], device: th.device | str = "cpu") -> EpisodeBatch:
-        """Pack ``episodes[task][episode]`` (every task with the same number of episodes)."""
-        n_tasks, n_episodes = len(episodes), len(episodes[0])
-        if any(len(task_episodes) != n_episodes for task_episodes in episodes):
-            raise ValueError("Every task must have the same number of episodes.")
+        """Pack ``episodes[task][episode]`` (every task with at least one episode)."""
+        if not episodes or any(len(task_episodes) == 0 for task_episodes in episodes):
+            raise ValueError("Every task must have at least one episode.")
+        n_tasks, n_episodes = len(episodes), max(len(task_episodes) for task_episodes in episodes)
         horizon = max(len(e) for task_episodes in episodes for e in task_episodes)
         first = episodes[0][0]
         obs = np.zeros((n_tasks, n_episodes, horizon, *first.observations.shape[1:]), dtype=np.float32)
@@ -62,6 +66,7 @@ class EpisodeBatch:
         rewards = np.zeros((n_tasks, n_episodes, horizon), dtype=np.float32)
         mask = np.zeros((n_tasks, n_episodes, horizon), dtype=np.float32)
         success = np.zeros((n_tasks, n_episodes), dtype=np.float32)
+        episode_mask = np.zeros((n_tasks, n_episodes), dtype=np.float32)
         for i, task_episodes in enumerate(episodes):
             for j, episode in enumerate(task_episodes):
                 length = len(episode)
@@ -70,10 +75,11 @@ class EpisodeBatch:
                 rewards[i, j, :length] = episode.rewards
                 mask[i, j, :length] = 1.0
                 success[i, j] = episode.success
-        obs_t, actions_t, rewards_t, mask_t, success_t = (
-            th.as_tensor(array, device=device) for array in (obs, actions, rewards, mask, success)
+                episode_mask[i, j] = 1.0
+        obs_t, actions_t, rewards_t, mask_t, success_t, episode_mask_t = (
+            th.as_tensor(array, device=device) for array in (obs, actions, rewards, mask, success, episode_mask)
         )
-        return cls(obs_t, actions_t, rewards_t, mask_t, success_t)
+        return cls(obs_t, actions_t, rewards_t, mask_t, success_t, episode_mask_t)
 
     def select_tasks(self, indices: th.Tensor) -> EpisodeBatch:
         """The batch of the tasks at ``indices`` only (a view, advantages included)."""
@@ -87,6 +93,7 @@ class EpisodeBatch:
             self.rewards[indices],
             self.mask[indices],
             self.success[indices],
+            self.episode_mask[indices],
             pick(self.advantages),
             pick(self.returns),
             self.baseline_explained_variance,
@@ -109,8 +116,20 @@ class EpisodeBatch:
         return values.reshape(self.n_tasks, -1)
 
     def episode_returns(self) -> th.Tensor:
-        """Undiscounted return of every episode, ``(T, E)``."""
+        """Undiscounted return of every episode, ``(T, E)`` (0 for padding episodes)."""
         return (self.rewards * self.mask).sum(-1)
+
+    def episodes_per_task(self) -> th.Tensor:
+        """Number of real episodes of every task, ``(T,)``."""
+        return self.episode_mask.sum(1)
+
+    def task_returns(self) -> th.Tensor:
+        """Mean return over each task's episodes, ``(T,)``."""
+        return self.episode_returns().sum(1) / self.episodes_per_task()
+
+    def task_success(self) -> th.Tensor:
+        """Success rate over each task's episodes, ``(T,)``."""
+        return (self.success * self.episode_mask).sum(1) / self.episodes_per_task()
 
     def compute_advantages(
         self, gamma: float, gae_lambda: float, normalize: bool = True, reg_coeff: float = 1e-5
@@ -142,25 +161,42 @@ Actor = Callable[[np.ndarray], np.ndarray]
 def collect_episodes(
     env: TaskVecEnv,
     tasks: Sequence[Any],
-    n_episodes: int,
+    n_episodes: int | None,
     make_actor: Callable[[np.ndarray], Actor],
     on_step: Callable[[np.ndarray, list[dict[str, Any]]], bool] | None = None,
+    batch_timesteps: int | None = None,
 ) -> tuple[list[list[Episode]], float] | None:
-    """Collect ``n_episodes`` complete episodes of every task on a :class:`~sb3_meta.vec_env.TaskVecEnv`.
+    """Collect complete episodes of every task on a :class:`~sb3_meta.vec_env.TaskVecEnv`.
 
     Sub-envs are shared out among the tasks in rounds (all tasks in one round when ``env`` has at
-    least one sub-env per task). A task with ``k`` sub-envs takes the first ``ceil(n_episodes / k)``
-    episodes of each, in sub-env order, so that short episodes are not over-represented.
+    least one sub-env per task). Two ways to say how much to collect:
+
+    - ``n_episodes`` complete episodes per task: a task with ``k`` sub-envs takes the first
+      ``ceil(n_episodes / k)`` episodes of each, in sub-env order, so that short episodes are not
+      over-represented;
+    - ``batch_timesteps`` per task (MAML's sampler, Table 4 of its paper): each of a task's ``k``
+      sub-envs runs ``ceil(batch_timesteps / k)`` steps; every episode completed within them is
+      kept, the unfinished tail is dropped. Short (successful) episodes count more often, as in
+      MAML's evaluation.
 
     :param env: the TaskVecEnv
     :param tasks: the tasks
-    :param n_episodes: complete episodes per task
+    :param n_episodes: complete episodes per task (``None`` with ``batch_timesteps``)
     :param make_actor: ``make_actor(assignment)`` is called once per round, ``assignment[j]`` being the index
         of the task sub-env ``j`` runs; it returns ``act(observations (n_envs, d)) -> actions (n_envs, ...)``,
         the actions as they are stored (Box actions are clipped to the action space for the env only)
     :param on_step: ``on_step(dones, infos)`` after every env step; returning False stops collection
+    :param batch_timesteps: timesteps per task instead of ``n_episodes``
     :return: ``episodes[task][episode]`` and the seconds spent in ``env.step``; ``None`` if ``on_step`` stopped
     """
+    if (n_episodes is None) == (batch_timesteps is None):
+        raise ValueError("collect_episodes takes either n_episodes or batch_timesteps.")
+    if n_episodes is not None:
+        check_count("n_episodes", n_episodes)
+    if batch_timesteps is not None:
+        check_count("batch_timesteps", batch_timesteps)
+    if len(tasks) == 0:
+        raise ValueError("collect_episodes needs at least one task.")
     n_envs = env.num_envs
     space = env.action_space
     bounds = (space.low, space.high) if isinstance(space, spaces.Box) else None
@@ -170,9 +206,14 @@ def collect_episodes(
         round_tasks = list(range(first, min(first + n_envs, len(tasks))))
         assignment = np.array([round_tasks[j % len(round_tasks)] for j in range(n_envs)])
         envs_of = {i: np.flatnonzero(assignment == i) for i in round_tasks}
-        quota = np.empty(n_envs, dtype=np.int64)
+        # quota: episodes per sub-env; budget: steps per sub-env (MAML's fixed-timestep batches)
+        quota = np.full(n_envs, np.iinfo(np.int64).max, dtype=np.int64)
+        budget = np.full(n_envs, np.iinfo(np.int64).max, dtype=np.int64)
         for envs in envs_of.values():
-            quota[envs] = -(-n_episodes // len(envs))
+            if n_episodes is not None:
+                quota[envs] = -(-n_episodes // len(envs))
+            else:
+                budget[envs] = -(-int(batch_timesteps) // len(envs))  # type: ignore[arg-type]
         env.set_tasks([tasks[i] for i in assignment])
         obs = env.reset()
         env.pop_episodes()
@@ -182,8 +223,9 @@ def collect_episodes(
         step_actions: list[np.ndarray] = []
         step_rewards: list[np.ndarray] = []
         episode_start = np.zeros(n_envs, dtype=np.int64)
-        remaining, t = n_envs, 0
-        while remaining > 0:
+        finished = np.zeros(n_envs, dtype=bool)
+        t = 0
+        while not finished.all():
             actions = act(obs)  # type: ignore[arg-type]
             start_time = time.perf_counter()
             new_obs, rewards, dones, infos = env.step(actions if bounds is None else np.clip(actions, *bounds))
@@ -196,7 +238,7 @@ def collect_episodes(
                 return None
             for record in env.pop_episodes():  # the TaskVecEnv's records of the episodes that just ended
                 j = record.env_index
-                if len(per_env[j]) < quota[j]:
+                if not finished[j]:
                     start = episode_start[j]
                     per_env[j].append(
                         Episode(
@@ -206,10 +248,17 @@ def collect_episodes(
                             record.success,
                         )
                     )
-                    remaining -= int(len(per_env[j]) == quota[j])
+                    finished[j] = len(per_env[j]) >= quota[j]
                 episode_start[j] = t
+            finished |= t >= budget
             obs = new_obs
         for i, envs in envs_of.items():
-            ordered = [per_env[j][r] for r in range(int(quota[envs[0]])) for j in envs if r < len(per_env[j])]
-            episodes[i] = ordered[:n_episodes]
+            rounds = max(len(per_env[j]) for j in envs)
+            ordered = [per_env[j][r] for r in range(rounds) for j in envs if r < len(per_env[j])]
+            episodes[i] = ordered if n_episodes is None else ordered[:n_episodes]
+            if not episodes[i]:
+                raise ValueError(
+                    f"batch_timesteps={batch_timesteps} is too small: no episode of task {tasks[i]!r} ended within "
+                    f"{budget[envs[0]]} steps on each of its {len(envs)} sub-envs. Give at least one horizon per sub-env."
+                )
     return episodes, env_time

@@ -9,7 +9,9 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
+from sb3_meta.common.checks import check_count, check_step_sizes
 from sb3_meta.common.evaluation import AdaptationResult, evaluate_adaptation
+from sb3_meta.common.io import atomic_open
 from sb3_meta.vec_env import TaskVecEnv
 
 __all__ = ["MetaEvalCallback"]
@@ -27,6 +29,8 @@ class MetaEvalCallback(BaseCallback):
     :param n_tasks: tasks per evaluation
     :param adapt_steps: numbers of inner steps to report
     :param episodes_per_task: episodes per task and step (default: the model's)
+    :param batch_timesteps: MAML's Table 4 protocol instead of ``episodes_per_task``: timesteps per task and step
+    :param inner_lr: test-time step sizes, one per step (default: the model's ``test_inner_lr``)
     :param eval_freq: evaluate every this many meta-iterations
     :param seed: seeds the task draw; the same tasks are used at every evaluation
     :param best_model_save_path: folder to save ``best_model.zip`` in (``None``: don't save)
@@ -41,6 +45,8 @@ class MetaEvalCallback(BaseCallback):
         n_tasks: int = 10,
         adapt_steps: Sequence[int] = (0, 1),
         episodes_per_task: int | None = None,
+        batch_timesteps: int | None = None,
+        inner_lr: float | Sequence[float] | None = None,
         eval_freq: int = 10,
         seed: int | None = 0,
         best_model_save_path: str | None = None,
@@ -48,13 +54,24 @@ class MetaEvalCallback(BaseCallback):
         verbose: int = 1,
     ) -> None:
         super().__init__(verbose)
-        if eval_freq < 1:
-            raise ValueError(f"eval_freq must be at least 1, got {eval_freq}.")
+        eval_freq = check_count("eval_freq", eval_freq)
+        n_tasks = check_count("n_tasks", n_tasks)
+        adapt_steps = tuple(check_count("adapt_steps", k, minimum=0) for k in adapt_steps)
+        if not adapt_steps:
+            raise ValueError("adapt_steps must hold at least one number of steps (0: before adaptation).")
+        if episodes_per_task is not None:
+            episodes_per_task = check_count("episodes_per_task", episodes_per_task)
+        if batch_timesteps is not None:
+            batch_timesteps = check_count("batch_timesteps", batch_timesteps)
+        if inner_lr is not None:
+            check_step_sizes("inner_lr", inner_lr)
         self.eval_env = eval_env
         self.split = split
         self.n_tasks = n_tasks
-        self.adapt_steps = tuple(adapt_steps)
+        self.adapt_steps = adapt_steps
         self.episodes_per_task = episodes_per_task
+        self.batch_timesteps = batch_timesteps
+        self.inner_lr = inner_lr
         self.eval_freq = eval_freq
         self.seed = seed
         self.best_model_save_path = best_model_save_path
@@ -85,6 +102,8 @@ class MetaEvalCallback(BaseCallback):
             adapt_steps=self.adapt_steps,
             episodes_per_task=self.episodes_per_task,
             seed=self.seed,
+            batch_timesteps=self.batch_timesteps,
+            inner_lr=self.inner_lr,
         )
         self.results.append((self.num_timesteps, result))
         for k in result.adapt_steps:
@@ -99,12 +118,12 @@ class MetaEvalCallback(BaseCallback):
                 os.makedirs(self.best_model_save_path, exist_ok=True)
                 self.model.save(os.path.join(self.best_model_save_path, "best_model"))
         if self.log_path is not None:
-            os.makedirs(self.log_path, exist_ok=True)
-            np.savez(
-                os.path.join(self.log_path, "evaluations.npz"),
-                timesteps=np.array([t for t, _ in self.results]),
-                adapt_steps=np.array(result.adapt_steps),
-                returns=np.array([[r.returns[k] for k in r.adapt_steps] for _, r in self.results]),
-                success=np.array([[r.success[k] for k in r.adapt_steps] for _, r in self.results]),
-            )
+            with atomic_open(os.path.join(self.log_path, "evaluations.npz")) as file:
+                np.savez(
+                    file,
+                    timesteps=np.array([t for t, _ in self.results]),
+                    adapt_steps=np.array(result.adapt_steps),
+                    returns=np.array([[r.returns[k] for k in r.adapt_steps] for _, r in self.results]),
+                    success=np.array([[r.success[k] for k in r.adapt_steps] for _, r in self.results]),
+                )
         return result

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from sb3_meta.common.checks import check_count
 from sb3_meta.vec_env import TaskVecEnv
 
 if TYPE_CHECKING:
@@ -22,14 +24,22 @@ class AdaptationResult:
 
     ``returns[k]`` and ``success[k]`` hold one value per task (the mean over its episodes)
     after ``k`` steps, for every ``k`` in ``adapt_steps``.
+
+    ``protocol`` says how episodes were collected: ``"episodes"`` (``episodes_per_task`` complete
+    episodes per task and step) or ``"batch_timesteps"`` (MAML's Table 4 protocol: every path that
+    ended within ``batch_timesteps`` timesteps per task and step; ``episodes_per_task`` is then the
+    mean number of paths per task). ``step_sizes`` holds the step size of each inner step.
     """
 
     adapt_steps: tuple[int, ...]
     tasks: list[Any]
     returns: dict[int, np.ndarray]
     success: dict[int, np.ndarray]
-    episodes_per_task: int
+    episodes_per_task: float
     metadata: dict[str, Any] = field(default_factory=dict)
+    protocol: str = "episodes"
+    batch_timesteps: int | None = None
+    step_sizes: list[float] | None = None
 
     def mean_return(self, steps: int) -> float:
         """Mean over tasks of the return after ``steps`` adaptation steps."""
@@ -58,8 +68,17 @@ class AdaptationResult:
 
     def table(self) -> str:
         """A plain-text table: mean ± std over tasks after each number of adaptation steps."""
+        if self.protocol == "batch_timesteps":
+            heading = (
+                f"{len(self.tasks)} tasks, batches of {self.batch_timesteps} timesteps per task and step "
+                f"(MAML's protocol, {self.episodes_per_task:.1f} paths per task on average)"
+            )
+        else:
+            heading = f"{len(self.tasks)} tasks x {self.episodes_per_task:g} episodes"
+        if self.step_sizes:
+            heading += ", step sizes " + ", ".join(f"{size:g}" for size in self.step_sizes)
         lines = [
-            f"{len(self.tasks)} tasks x {self.episodes_per_task} episodes",
+            heading,
             f"{'steps':>5} | {'return (mean ± std)':>22} | {'success (mean ± std)':>22}",
             f"{'-' * 5}-+-{'-' * 22}-+-{'-' * 22}",
         ]
@@ -102,6 +121,8 @@ def evaluate_adaptation(
     episodes_per_task: int | None = None,
     seed: int | None = None,
     tasks: Sequence[Any] | None = None,
+    batch_timesteps: int | None = None,
+    inner_lr: float | Sequence[float] | None = None,
 ) -> AdaptationResult:
     """Meta-test ``model`` on held-out tasks: return and success before adaptation and after each inner step.
 
@@ -110,7 +131,7 @@ def evaluate_adaptation(
     ``max(adapt_steps)`` steps. All tasks are evaluated together, batched over the env's sub-envs.
     The model's meta-parameters are not changed.
 
-    :param model: a MetaTRPO / MetaPPO model (anything with ``sample_adaptation``)
+    :param model: a MetaTRPO / MetaPPO / MQL model (anything with ``sample_adaptation``)
     :param env: the task distribution (default: the model's env)
     :param split: the split to draw tasks from (``"test"`` for held-out tasks)
     :param n_tasks: how many tasks
@@ -118,19 +139,75 @@ def evaluate_adaptation(
     :param episodes_per_task: episodes per task before each step (default: the model's ``episodes_per_task``)
     :param seed: seeds the task draw (the same seed gives the same tasks)
     :param tasks: evaluate these tasks instead of sampling
+    :param batch_timesteps: MAML's Table 4 protocol instead: per task and step, a batch of this many
+        timesteps over the task's sub-envs (MAML used 4,000 = 40 envs x H=100), reporting the mean
+        return of the paths that ended in it. Give the env ``batch_timesteps / H`` sub-envs per task to
+        match MAML's sampler exactly.
+    :param inner_lr: test-time step sizes, one per step, the last one repeating (default: the model's
+        ``test_inner_lr``: α, then α/2, as MAML's evaluation)
 
     Episodes are collected with the stochastic policy: the inner step needs sampled actions.
     """
     env = env if env is not None else model.env
-    steps = tuple(sorted(set(int(k) for k in adapt_steps)))
-    if not steps or steps[0] < 0:
-        raise ValueError(f"adapt_steps must be non-negative integers, got {adapt_steps}.")
+    if not isinstance(adapt_steps, Sequence) or isinstance(adapt_steps, str) or not adapt_steps:
+        raise ValueError(f"adapt_steps must be a non-empty sequence of non-negative integers, got {adapt_steps!r}.")
+    steps = tuple(sorted({check_count("adapt_steps", k, minimum=0) for k in adapt_steps}))
+    if episodes_per_task is not None:
+        episodes_per_task = check_count("episodes_per_task", episodes_per_task)
+    if batch_timesteps is not None:
+        if episodes_per_task is not None:
+            raise ValueError("evaluate_adaptation takes episodes_per_task or batch_timesteps, not both.")
+        batch_timesteps = check_count("batch_timesteps", batch_timesteps)
     if tasks is None:
-        tasks = env.sample_tasks(n_tasks, split=split, seed=seed)
-    episodes = episodes_per_task or model.episodes_per_task
-    sampled = model.sample_adaptation(list(tasks), steps[-1], env=env, episodes=episodes)
+        n_tasks = check_count("n_tasks", n_tasks)
+        tasks = _draw_tasks(env, n_tasks, split, seed)
+    elif len(tasks) == 0:
+        raise ValueError("tasks is empty: give at least one task, or tasks=None to sample n_tasks of them.")
+    options: dict[str, Any] = {}
+    if batch_timesteps is not None:
+        options["batch_timesteps"] = batch_timesteps
+    if inner_lr is not None:
+        options["inner_lr"] = inner_lr
+    sampled = model.sample_adaptation(list(tasks), steps[-1], env=env, episodes=episodes_per_task, **options)
     assert sampled is not None
     batches, _ = sampled
-    returns = {k: batches[k].episode_returns().mean(1).cpu().numpy() for k in steps}
-    success = {k: batches[k].success.mean(1).cpu().numpy() for k in steps}
-    return AdaptationResult(steps, list(tasks), returns, success, episodes, {"split": split, "seed": seed})
+    returns = {k: batches[k].task_returns().cpu().numpy() for k in steps}
+    success = {k: batches[k].task_success().cpu().numpy() for k in steps}
+    if batch_timesteps is None:
+        episodes: float = episodes_per_task or model.episodes_per_task
+    else:
+        episodes = float(np.mean([batch.episodes_per_task().mean().item() for batch in batches]))
+    step_sizes = model.describe_step_sizes(steps[-1], inner_lr) if hasattr(model, "describe_step_sizes") else None
+    return AdaptationResult(
+        steps,
+        list(tasks),
+        returns,
+        success,
+        episodes,
+        {"split": split, "seed": seed},
+        protocol="episodes" if batch_timesteps is None else "batch_timesteps",
+        batch_timesteps=batch_timesteps,
+        step_sizes=step_sizes,
+    )
+
+
+def _draw_tasks(env: Any, n_tasks: int, split: str, seed: int | None) -> list[Any]:
+    """``n_tasks`` tasks of ``split``; a finite split smaller than that is evaluated once per task, with a warning."""
+    size = _split_size(env, split)
+    if size is not None and n_tasks > size:
+        warnings.warn(
+            f"n_tasks={n_tasks} is more than the {size} tasks of the {split!r} split: evaluating each of them once.",
+            stacklevel=3,
+        )
+        n_tasks = size
+    return env.sample_tasks(n_tasks, split=split, seed=seed)
+
+
+def _split_size(env: Any, split: str) -> int | None:
+    """The number of tasks of a finite split (``None`` for a continuous family or an env that cannot say)."""
+    try:
+        distribution = env.get_attr("task_distribution", indices=0)[0]
+    except (AttributeError, IndexError, TypeError):
+        return None
+    split_size = getattr(distribution, "split_size", None)
+    return split_size(split) if callable(split_size) else None

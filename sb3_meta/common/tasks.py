@@ -146,6 +146,10 @@ class TaskDistribution(ABC):
     def sample(self, n: int, split: str = "train", seed: int | None = None, replace: bool | None = None) -> list[Any]:
         """Sample ``n`` tasks of ``split``; the same seed gives the same tasks."""
 
+    def split_size(self, split: str) -> int | None:
+        """The number of tasks of ``split`` if it is finite, else ``None``."""
+        return None
+
     def check_task(self, task: Any) -> None:
         """Raise a ``TypeError`` if ``task`` does not belong to this family."""
         if not isinstance(task, self.task_type):
@@ -203,6 +207,9 @@ class FiniteTaskDistribution(TaskDistribution):
 
     def __len__(self) -> int:
         return sum(len(t) for t in self.tasks.values())
+
+    def split_size(self, split: str) -> int | None:
+        return len(self.tasks[check_split(split)])
 
     def split(self, split: str) -> list[Any]:
         """All tasks of ``split``."""

@@ -1,9 +1,12 @@
 """2D navigation: MAML's point robot (Finn et al., 2017, Sec. 5.2).
 
 A point starts at the origin and must move to a goal that it does not observe. The goal
-is the task, uniform in ``[-0.5, 0.5]^2``. Each action is a displacement, clipped to
-``[-0.1, 0.1]`` per coordinate. An episode ends within 0.01 of the goal (both coordinates,
-as in the reference implementation) or after 100 steps.
+is the task, uniform in ``[-0.5, 0.5]^2``. The policy acts in ``[-1, 1]^2`` (SB3 recommends
+normalized action spaces); the env moves the point by ``clip(0.1 * a, -0.1, 0.1)``, as MAML's
+code does by wrapping the point env in rllab's ``normalize``. ``normalize_actions=False`` gives the
+raw variant, whose action space is ``[-0.1, 0.1]^2`` and whose actions are the displacement itself.
+An episode ends within 0.01 of the goal (both coordinates, as in the reference implementation)
+or after 100 steps.
 
 The reward is the negative distance to the goal. The MAML paper's text calls it the
 "negative squared distance", but its code (rllab's ``point_env_rand_goal``) and the numbers
@@ -47,10 +50,23 @@ def _check_reward(reward: str) -> RewardType:
     return reward  # type: ignore[return-value]
 
 
-def _navigation_spaces() -> tuple[spaces.Box, spaces.Box]:
+#: Largest displacement per coordinate and step.
+MAX_STEP = 0.1
+
+
+def _check_options(max_episode_steps: int, goal_tolerance: float) -> None:
+    if not isinstance(max_episode_steps, (int, np.integer)) or isinstance(max_episode_steps, bool) or max_episode_steps < 1:
+        raise ValueError(f"max_episode_steps must be a positive integer, got {max_episode_steps!r}.")
+    if not np.isfinite(goal_tolerance) or goal_tolerance < 0:
+        raise ValueError(f"goal_tolerance must be a finite non-negative number, got {goal_tolerance!r}.")
+
+
+def _navigation_spaces(normalize_actions: bool) -> tuple[spaces.Box, spaces.Box, float]:
+    """Observation space, action space and the factor from actions to displacements."""
     observation_space = spaces.Box(-np.inf, np.inf, shape=(2,), dtype=np.float32)
-    action_space = spaces.Box(-0.1, 0.1, shape=(2,), dtype=np.float32)
-    return observation_space, action_space
+    bound = 1.0 if normalize_actions else MAX_STEP
+    action_space = spaces.Box(-bound, bound, shape=(2,), dtype=np.float32)
+    return observation_space, action_space, MAX_STEP / bound
 
 
 class Navigation2D(MetaEnvMixin, gym.Env):
@@ -59,12 +75,21 @@ class Navigation2D(MetaEnvMixin, gym.Env):
     :param max_episode_steps: horizon H (the episode is truncated after it)
     :param reward: ``"distance"`` (MAML's code, default) or ``"squared_distance"``
     :param goal_tolerance: the episode terminates when both coordinates are this close to the goal
+    :param normalize_actions: ``True`` (default, MAML's code): actions in ``[-1, 1]^2``, the displacement is
+        ``clip(0.1 * a, -0.1, 0.1)``; ``False``: actions are the displacement, clipped to ``[-0.1, 0.1]^2``
     """
 
     metadata = {"render_modes": []}
 
-    def __init__(self, max_episode_steps: int = 100, reward: RewardType = "distance", goal_tolerance: float = 0.01) -> None:
-        self.observation_space, self.action_space = _navigation_spaces()
+    def __init__(
+        self,
+        max_episode_steps: int = 100,
+        reward: RewardType = "distance",
+        goal_tolerance: float = 0.01,
+        normalize_actions: bool = True,
+    ) -> None:
+        _check_options(max_episode_steps, goal_tolerance)
+        self.observation_space, self.action_space, self.action_scale = _navigation_spaces(normalize_actions)
         self.max_episode_steps = max_episode_steps
         self.reward_type = _check_reward(reward)
         self.goal_tolerance = goal_tolerance
@@ -84,7 +109,7 @@ class Navigation2D(MetaEnvMixin, gym.Env):
         return self._position.astype(np.float32), {}
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
-        action = np.clip(np.asarray(action, dtype=np.float64), -0.1, 0.1)
+        action = np.clip(self.action_scale * np.asarray(action, dtype=np.float64), -MAX_STEP, MAX_STEP)
         self._position = self._position + action
         self._t += 1
         delta = self._position - self._goal
@@ -107,6 +132,7 @@ class Navigation2DVecEnv(VecEnv):
     :param max_episode_steps: horizon H
     :param reward: ``"distance"`` (default) or ``"squared_distance"``
     :param goal_tolerance: termination radius (per coordinate)
+    :param normalize_actions: ``True`` (default): actions in ``[-1, 1]^2``, scaled by 0.1; ``False``: raw displacements
     """
 
     def __init__(
@@ -115,10 +141,12 @@ class Navigation2DVecEnv(VecEnv):
         max_episode_steps: int = 100,
         reward: RewardType = "distance",
         goal_tolerance: float = 0.01,
+        normalize_actions: bool = True,
     ) -> None:
-        if n_envs < 1:
-            raise ValueError(f"n_envs must be at least 1, got {n_envs}.")
-        observation_space, action_space = _navigation_spaces()
+        if not isinstance(n_envs, (int, np.integer)) or isinstance(n_envs, bool) or n_envs < 1:
+            raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}.")
+        _check_options(max_episode_steps, goal_tolerance)
+        observation_space, action_space, self.action_scale = _navigation_spaces(normalize_actions)
         self.render_mode = None
         super().__init__(n_envs, observation_space, action_space)
         self.max_episode_steps = max_episode_steps
@@ -153,7 +181,8 @@ class Navigation2DVecEnv(VecEnv):
         return self._positions.astype(np.float32)
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.clip(np.asarray(actions, dtype=np.float64).reshape(self.num_envs, 2), -0.1, 0.1)
+        actions = self.action_scale * np.asarray(actions, dtype=np.float64).reshape(self.num_envs, 2)
+        self._actions = np.clip(actions, -MAX_STEP, MAX_STEP)
 
     def step_wait(self) -> VecEnvStepReturn:
         positions = self._positions

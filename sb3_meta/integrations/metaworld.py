@@ -33,7 +33,7 @@ MetaWorld is an optional dependency, imported by :func:`metaworld_evaluate` only
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import ModuleType
 from typing import Any
@@ -44,6 +44,7 @@ from gymnasium import spaces
 
 from sb3_meta.common.adaptation import stack_parameters
 from sb3_meta.common.buffers import Episode, EpisodeBatch
+from sb3_meta.common.checks import check_count
 from sb3_meta.maml.base import AdaptedPolicy, MetaOnPolicyAlgorithm
 
 __all__ = [
@@ -78,8 +79,8 @@ class MetaWorldAgentAdapter:
 
     Sub-env ``i`` of MetaWorld's vector env is task ``i``: its complete episodes since the last
     ``adapt()`` (or ``init()``) are its support set, and it acts with its own adapted parameters.
-    ``adapt()`` takes one inner step per call; inner step ``k`` uses the model's step sizes of step
-    ``k`` (steps beyond the trained ones reuse the last), the model's advantage estimator
+    ``adapt()`` takes one inner step per call; inner step ``k`` uses the model's test-time step size of
+    step ``k`` (``inner_lr``, default the model's ``test_inner_lr``: α, then α/2), the model's advantage estimator
     (``gamma``, ``gae_lambda``, ``normalize_advantage``, linear baseline) and its inner loss.
     MetaWorld's :class:`~metaworld.evaluation.Timestep` carries no ``info``, so the episodes it
     hands over have ``success=False`` (success only enters the model's logs, never the inner loss).
@@ -91,15 +92,20 @@ class MetaWorldAgentAdapter:
     :param model: the meta-trained model (never modified)
     :param deterministic: act with the adapted policies' mode in ``eval_action`` (``adapt_action``
         always samples: the inner loop is on-policy)
+    :param inner_lr: step sizes, one per inner step, the last one repeating (see
+        :meth:`~sb3_meta.maml.base.MetaOnPolicyAlgorithm.step_size_schedule`)
     """
 
-    def __init__(self, model: MetaOnPolicyAlgorithm, deterministic: bool = False) -> None:
+    def __init__(
+        self, model: MetaOnPolicyAlgorithm, deterministic: bool = False, inner_lr: float | Sequence[float] | None = None
+    ) -> None:
         if not isinstance(model, MetaOnPolicyAlgorithm):
             raise TypeError(
                 f"MetaWorldAgentAdapter needs a MAML-style sb3_meta model (MetaTRPO, MetaPPO), got {type(model).__name__}."
             )
         self.model = model
         self.deterministic = deterministic
+        self._step_sizes = model.step_size_schedule(inner_lr)
         #: mean undiscounted return of the episodes handed to each ``adapt()`` call, one list per ``init()``
         #: (entry ``k``: collected with the parameters after ``k`` inner steps; ``k = 0`` is the meta-policy)
         self.adaptation_returns: list[list[float]] = []
@@ -246,9 +252,9 @@ class MetaWorldAgentAdapter:
         batch = model.episode_batch([episodes[:n_episodes] for episodes in self._episodes])
         if not self.adaptation_returns:
             self.adaptation_returns.append([])
-        self.adaptation_returns[-1].append(batch.episode_returns().mean().item())
+        self.adaptation_returns[-1].append(batch.task_returns().mean().item())
         self._batches.append(batch)
-        chain, _ = model.adapt_parameters(self._params, self._batches, create_graph=False)
+        chain, _ = model.adapt_parameters(self._params, self._batches, create_graph=False, step_sizes=self._step_sizes)
         self._adapted = {name: value.detach() for name, value in chain[-1].items()}
         self._start_collection(self._n_envs)
 
@@ -291,8 +297,7 @@ class MetaWorldEvaluation:
 
 def _check_positive(**values: int) -> None:
     for name, value in values.items():
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-            raise ValueError(f"{name} must be a positive integer, got {value!r}.")
+        check_count(name, value)
 
 
 def _check_spaces(model: MetaOnPolicyAlgorithm, envs: Any) -> None:
@@ -391,6 +396,7 @@ def metaworld_evaluate(
     envs: Any = None,
     vector_strategy: str = "sync",
     env_kwargs: Mapping[str, Any] | None = None,
+    inner_lr: float | Sequence[float] | None = None,
 ) -> MetaWorldEvaluation:
     """Score ``model`` with ``metaworld.evaluation.metalearning_evaluation`` on a benchmark's test tasks.
 
@@ -418,6 +424,7 @@ def metaworld_evaluate(
         not closed)
     :param vector_strategy: ``"sync"`` or ``"async"`` sub-envs
     :param env_kwargs: more arguments of MetaWorld's env factory
+    :param inner_lr: test-time step sizes, one per inner step (default: the model's ``test_inner_lr``)
     :return: MetaWorld's numbers as a :class:`MetaWorldEvaluation`
     """
     metaworld = _import_metaworld()
@@ -443,7 +450,7 @@ def metaworld_evaluate(
         )
     try:
         _check_spaces(model, envs)
-        agent = MetaWorldAgentAdapter(model, deterministic=deterministic)
+        agent = MetaWorldAgentAdapter(model, deterministic=deterministic, inner_lr=inner_lr)
         mean_success, mean_return, per_task = metaworld.evaluation.metalearning_evaluation(
             agent,
             envs,

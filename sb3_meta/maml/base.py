@@ -2,11 +2,7 @@
 
 from __future__ import annotations
 
-import io
-import os
-import pathlib
 import time
-import zipfile
 from collections.abc import Callable, Sequence
 from typing import Any, ClassVar, TypeVar
 
@@ -21,6 +17,8 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_meta.common.adaptation import InnerStepSizes, PolicyFunctional, adapted_parameter_names, sgd_step, stack_parameters
 from sb3_meta.common.buffers import Episode, EpisodeBatch, collect_episodes
+from sb3_meta.common.checks import check_count, check_number, check_range, check_step_sizes
+from sb3_meta.common.save_util import AtomicSaveLoadMixin
 from sb3_meta.maml.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
 from sb3_meta.vec_env import TaskVecEnv, as_task_vec_env
 
@@ -28,6 +26,8 @@ __all__ = ["AdaptedPolicy", "MetaOnPolicyAlgorithm"]
 
 SelfMetaOnPolicyAlgorithm = TypeVar("SelfMetaOnPolicyAlgorithm", bound="MetaOnPolicyAlgorithm")
 Params = dict[str, th.Tensor]
+#: ``step -> {adapted parameter name: step size}`` for the inner loop's step ``step`` (0-based).
+StepSizeSchedule = Callable[[int], dict[str, th.Tensor]]
 
 
 class AdaptedPolicy:
@@ -72,7 +72,7 @@ class AdaptedPolicy:
         return actions, None
 
 
-class MetaOnPolicyAlgorithm(OnPolicyAlgorithm):
+class MetaOnPolicyAlgorithm(AtomicSaveLoadMixin, OnPolicyAlgorithm):
     """The base of MAML-style meta-algorithms over SB3 ``ActorCriticPolicy`` policies.
 
     One meta-iteration samples ``meta_batch_size`` train tasks, collects ``episodes_per_task``
@@ -92,6 +92,10 @@ class MetaOnPolicyAlgorithm(OnPolicyAlgorithm):
     :param learn_inner_lr: learn one step size per adapted tensor and inner step in the outer loop
     :param inner_loss_weights: MAML++ multi-step loss: weight of the outer objective after each inner step
         (default: only the last)
+    :param test_inner_lr: step sizes of test-time adaptation (``adapt``, ``evaluate_adaptation``...), one per
+        inner step, the last one repeating. Default (``None``): the trained step sizes for the first
+        ``inner_steps`` steps, then half the last one, as MAML's evaluation code does (Table 4: α, then α/2);
+        learned step sizes (``learn_inner_lr``) keep their own. Saved with the model.
     :param gamma: discount factor
     :param gae_lambda: GAE λ over complete episodes (1: Monte-Carlo returns minus the baseline)
     :param normalize_advantage: standardise advantages per task
@@ -131,6 +135,7 @@ class MetaOnPolicyAlgorithm(OnPolicyAlgorithm):
         first_order: bool = False,
         learn_inner_lr: bool = False,
         inner_loss_weights: Sequence[float] | None = None,
+        test_inner_lr: float | Sequence[float] | None = None,
         gamma: float = 0.99,
         gae_lambda: float = 1.0,
         normalize_advantage: bool = True,
@@ -144,18 +149,24 @@ class MetaOnPolicyAlgorithm(OnPolicyAlgorithm):
         device: th.device | str = "cpu",
         _init_setup_model: bool = True,
     ) -> None:
-        _check_positive_int(meta_batch_size=meta_batch_size, episodes_per_task=episodes_per_task, inner_steps=inner_steps)
-        if inner_lr <= 0:
-            raise ValueError(f"inner_lr must be positive, got {inner_lr}.")
+        meta_batch_size = check_count("meta_batch_size", meta_batch_size)
+        episodes_per_task = check_count("episodes_per_task", episodes_per_task)
+        inner_steps = check_count("inner_steps", inner_steps)
+        inner_lr = check_number("inner_lr", inner_lr, positive=True)
         if adapt not in ("all", "head"):
             raise ValueError(f"Unknown adapt={adapt!r}: accepted values are 'all' (MAML) and 'head' (ANIL).")
-        if inner_loss_weights is not None and (
-            len(inner_loss_weights) != inner_steps or min(inner_loss_weights) < 0 or sum(inner_loss_weights) <= 0
-        ):
-            raise ValueError(
-                f"inner_loss_weights must hold {inner_steps} non-negative weights (one per inner step) with a positive sum,"
-                f" got {inner_loss_weights}."
-            )
+        weights = _check_loss_weights(inner_loss_weights, inner_steps)
+        test_step_sizes = None if test_inner_lr is None else check_step_sizes("test_inner_lr", test_inner_lr)
+        gamma = check_range("gamma", gamma, 0.0, 1.0)
+        gae_lambda = check_range("gae_lambda", gae_lambda, 0.0, 1.0)
+        baseline_reg = check_number("baseline_reg", baseline_reg, non_negative=True)
+        learning_rate = (
+            learning_rate if callable(learning_rate) else check_number("learning_rate", learning_rate, positive=True)
+        )
+        if n_envs is not None:
+            n_envs = check_count("n_envs", n_envs)
+        if policy_kwargs and "use_sde" in policy_kwargs:
+            raise ValueError("MAML/ANIL do not support gSDE policies (use_sde in policy_kwargs): use a plain Gaussian policy.")
         if env is not None:  # None only while loading a saved model
             env = as_task_vec_env(env, n_envs or _default_n_envs(env, meta_batch_size * episodes_per_task), seed)
         super().__init__(
@@ -186,8 +197,8 @@ class MetaOnPolicyAlgorithm(OnPolicyAlgorithm):
         self.adapt_mode = adapt
         self.first_order = first_order
         self.learn_inner_lr = learn_inner_lr
-        weights = list(inner_loss_weights) if inner_loss_weights is not None else [0.0] * (inner_steps - 1) + [1.0]
         self.inner_loss_weights = [w / sum(weights) for w in weights]
+        self.test_inner_lr = None if test_step_sizes is None else list(test_step_sizes)
         self.normalize_advantage = normalize_advantage
         self.baseline_reg = baseline_reg
         self.sample_without_replacement = sample_without_replacement
@@ -214,35 +225,6 @@ class MetaOnPolicyAlgorithm(OnPolicyAlgorithm):
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "functional"]
 
-    def save(self, path: str | pathlib.Path | io.BufferedIOBase, exclude: Any = None, include: Any = None) -> None:
-        """Save like SB3, but to a temporary file renamed into place, so that a crash never leaves half a checkpoint."""
-        if not isinstance(path, (str, pathlib.Path)):
-            super().save(path, exclude, include)
-            return
-        target = pathlib.Path(path)
-        target = target if target.suffix == ".zip" else target.with_suffix(target.suffix + ".zip")
-        target.parent.mkdir(parents=True, exist_ok=True)
-        temporary = target.with_name(f".{target.name}.tmp")
-        with open(temporary, "wb") as file:
-            super().save(file, exclude, include)  # type: ignore[arg-type]
-        os.replace(temporary, target)
-
-    @classmethod
-    def load(  # type: ignore[override]
-        cls: type[SelfMetaOnPolicyAlgorithm],
-        path: str | pathlib.Path | io.BufferedIOBase,
-        env: GymEnv | None = None,
-        **kwargs: Any,
-    ) -> SelfMetaOnPolicyAlgorithm:
-        """Load like SB3; a file that is not a saved model of this class gets a clear ``ValueError``."""
-        try:
-            model = super().load(path, env=env, **kwargs)
-        except (zipfile.BadZipFile, KeyError, EOFError) as error:
-            raise ValueError(f"{path!s} is not a readable {cls.__name__} model ({type(error).__name__}: {error}).") from error
-        if not isinstance(model, cls):
-            raise ValueError(f"{path!s} holds a {type(model).__name__}, not a {cls.__name__}.")
-        return model
-
     def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
         super().set_env(as_task_vec_env(env, None, self.seed), force_reset)
 
@@ -264,9 +246,10 @@ class MetaOnPolicyAlgorithm(OnPolicyAlgorithm):
         env: VecEnv,
         tasks: Sequence[Any],
         adapted: Params | None,
-        n_episodes: int,
+        n_episodes: int | None,
         callback: BaseCallback | None = None,
         deterministic: bool = False,
+        batch_timesteps: int | None = None,
     ) -> EpisodeBatch | None:
         """Collect ``n_episodes`` complete episodes of each task, task i acting with ``adapted[.][i]``.
 
@@ -277,9 +260,11 @@ class MetaOnPolicyAlgorithm(OnPolicyAlgorithm):
         :param env: a TaskVecEnv
         :param tasks: the tasks
         :param adapted: stacked adapted parameters (leading dimension ``len(tasks)``), ``None`` for θ itself
-        :param n_episodes: complete episodes per task
+        :param n_episodes: complete episodes per task (``None`` with ``batch_timesteps``)
         :param callback: SB3 callback, called at every step; returning False stops collection (returns None)
         :param deterministic: act with the distribution's mode
+        :param batch_timesteps: collect this many timesteps per task instead (MAML's sampler, see
+            :func:`~sb3_meta.common.buffers.collect_episodes`)
         :return: the episodes as an :class:`EpisodeBatch`
         """
         assert isinstance(env, TaskVecEnv)
@@ -319,7 +304,9 @@ class MetaOnPolicyAlgorithm(OnPolicyAlgorithm):
             return True
 
         start_time = time.perf_counter()
-        collected = collect_episodes(env, tasks, n_episodes, make_actor, on_step if callback is not None else None)
+        collected = collect_episodes(
+            env, tasks, n_episodes, make_actor, on_step if callback is not None else None, batch_timesteps=batch_timesteps
+        )
         if collected is None:
             return None
         episodes, env_time = collected
@@ -343,12 +330,22 @@ class MetaOnPolicyAlgorithm(OnPolicyAlgorithm):
         return per_task.sum()
 
     def adapt_parameters(
-        self, params: Params, batches: Sequence[EpisodeBatch], create_graph: bool = True
+        self,
+        params: Params,
+        batches: Sequence[EpisodeBatch],
+        create_graph: bool = True,
+        step_sizes: StepSizeSchedule | None = None,
     ) -> tuple[list[Params], Params]:
         """Run the inner loop from ``params`` on ``batches`` (one batch per inner step).
 
+        :param params: the meta-parameters (name -> tensor)
+        :param batches: one batch per inner step
+        :param create_graph: keep the graph (for the meta-gradient)
+        :param step_sizes: the step sizes of each step (default: the training ones, ``inner_step_sizes``;
+            :meth:`step_size_schedule` gives the test-time ones)
         :return: the stacked adapted parameters after each step, and the shared (non-adapted) ones
         """
+        step_sizes = step_sizes or self.inner_step_sizes.step_sizes
         adapted, shared = self.functional.split(params)
         chain = []
         with th.enable_grad():
@@ -357,11 +354,38 @@ class MetaOnPolicyAlgorithm(OnPolicyAlgorithm):
                 current = {k: v.detach().requires_grad_(True) for k, v in current.items()}
             for step, batch in enumerate(batches):
                 loss = self.inner_loss(current, shared, batch)
-                current = sgd_step(current, loss, self.inner_step_sizes.step_sizes(step), self.first_order, create_graph)
+                current = sgd_step(current, loss, step_sizes(step), self.first_order, create_graph)
                 if not create_graph:
                     current = {k: v.detach().requires_grad_(step + 1 < len(batches)) for k, v in current.items()}
                 chain.append(current)
         return chain, shared
+
+    def step_size_schedule(self, inner_lr: float | Sequence[float] | None = None) -> StepSizeSchedule:
+        """The step sizes of test-time adaptation, as a function of the (0-based) inner step.
+
+        :param inner_lr: one step size or one per step, the last one repeating (default: ``test_inner_lr``,
+            else the trained step sizes for the first ``inner_steps`` steps and half the last one after them;
+            learned step sizes are used as learned, the last one repeating)
+        """
+        schedule = self.test_inner_lr if inner_lr is None else check_step_sizes("inner_lr", inner_lr)
+        trained = self.inner_step_sizes.step_sizes
+        if schedule is not None:
+            names = self.functional.adapted_names
+            values = [th.tensor(value, device=self.device) for value in schedule]
+            return lambda step: {name: values[min(step, len(values) - 1)] for name in names}
+        if self.learn_inner_lr:
+            return trained
+
+        def halved_after_training(step: int) -> dict[str, th.Tensor]:
+            sizes = trained(step)
+            return sizes if step < self.inner_steps else {name: size / 2 for name, size in sizes.items()}
+
+        return halved_after_training
+
+    def describe_step_sizes(self, n_steps: int, inner_lr: float | Sequence[float] | None = None) -> list[float]:
+        """The step size of each of ``n_steps`` test-time steps (the mean over tensors for learned ones)."""
+        schedule = self.step_size_schedule(inner_lr)
+        return [float(th.stack(list(schedule(step).values())).detach().mean()) for step in range(n_steps)]
 
     def sample_adaptation(
         self,
@@ -372,24 +396,50 @@ class MetaOnPolicyAlgorithm(OnPolicyAlgorithm):
         episodes: int | None = None,
         deterministic: bool = False,
         collect_final: bool = True,
+        inner_lr: float | Sequence[float] | None = None,
+        batch_timesteps: int | None = None,
     ) -> tuple[list[EpisodeBatch], list[Params]] | None:
         """Collect episodes with θ, adapt on them, collect again with the adapted parameters, ``n_steps`` times.
 
         :param tasks: the tasks
-        :param n_steps: inner steps (default ``inner_steps``); steps beyond the trained ones reuse the last step sizes
+        :param n_steps: inner steps (default ``inner_steps``)
         :param callback: SB3 callback (training only: counts timesteps)
         :param env: the TaskVecEnv to collect on (default: the training env)
         :param episodes: episodes per task and step (default ``episodes_per_task``)
         :param deterministic: act with the distribution's mode
         :param collect_final: also collect episodes with the parameters after the last step
+        :param inner_lr: test-time step sizes, see :meth:`step_size_schedule`
+        :param batch_timesteps: collect this many timesteps per task and step instead of ``episodes``
+            episodes (MAML's Table 4 protocol)
         :return: the batches (batch k collected with the parameters after k steps) and the stacked
             parameters after each step (detached); ``None`` if the callback stopped training
         """
-        n_steps = self.inner_steps if n_steps is None else n_steps
-        if n_steps < 0:
-            raise ValueError(f"n_steps must be non-negative, got {n_steps}.")
+        n_steps = self.inner_steps if n_steps is None else check_count("n_steps", n_steps, minimum=0)
+        return self._sample_adaptation(
+            tasks, n_steps, self.step_size_schedule(inner_lr), callback, env, episodes, deterministic, collect_final,
+            batch_timesteps,
+        )  # fmt: skip
+
+    def _sample_adaptation(
+        self,
+        tasks: Sequence[Any],
+        n_steps: int,
+        step_sizes: StepSizeSchedule,
+        callback: BaseCallback | None = None,
+        env: VecEnv | None = None,
+        episodes: int | None = None,
+        deterministic: bool = False,
+        collect_final: bool = True,
+        batch_timesteps: int | None = None,
+    ) -> tuple[list[EpisodeBatch], list[Params]] | None:
+        if len(tasks) == 0:
+            raise ValueError("sample_adaptation needs at least one task, got none.")
         env = env or self.env
-        episodes = episodes or self.episodes_per_task
+        if batch_timesteps is not None:
+            batch_timesteps = check_count("batch_timesteps", batch_timesteps)
+            episodes = None
+        else:
+            episodes = self.episodes_per_task if episodes is None else check_count("episodes", episodes)
         params = {k: v.detach() for k, v in self.functional.parameters().items()}
         batches: list[EpisodeBatch] = []
         chain: list[Params] = []
@@ -397,12 +447,12 @@ class MetaOnPolicyAlgorithm(OnPolicyAlgorithm):
         for step in range(n_steps + 1):
             if step == n_steps and not collect_final:
                 break
-            batch = self.collect_episodes(env, tasks, adapted, episodes, callback, deterministic)
+            batch = self.collect_episodes(env, tasks, adapted, episodes, callback, deterministic, batch_timesteps)
             if batch is None:
                 return None
             batches.append(batch)
             if step < n_steps:
-                adapted = self.adapt_parameters(params, batches, create_graph=False)[0][-1]
+                adapted = self.adapt_parameters(params, batches, create_graph=False, step_sizes=step_sizes)[0][-1]
                 chain.append(adapted)
         return batches, chain
 
@@ -426,18 +476,20 @@ class MetaOnPolicyAlgorithm(OnPolicyAlgorithm):
     ) -> SelfMetaOnPolicyAlgorithm:
         """Meta-train for ``total_timesteps`` env steps (pre- and post-adaptation), in whole meta-iterations.
 
-        ``learn(1)`` runs exactly one meta-iteration.
+        ``learn(1)`` runs exactly one meta-iteration; ``learn(0)`` (or less) none, as in SB3.
         """
         iteration = 0
         total_timesteps, callback = self._setup_learn(
             total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
         )
         callback.on_training_start(locals(), globals())
-        while True:
+        while self.num_timesteps < total_timesteps:
             self._env_time = self._collect_time = 0.0
             iteration_start = time.perf_counter()
             callback.on_rollout_start()
-            sampled = self.sample_adaptation(self._sample_train_tasks(), callback=callback)
+            sampled = self._sample_adaptation(
+                self._sample_train_tasks(), self.inner_steps, self.inner_step_sizes.step_sizes, callback
+            )
             if sampled is None:
                 break
             batches, chain = sampled
@@ -453,17 +505,15 @@ class MetaOnPolicyAlgorithm(OnPolicyAlgorithm):
             self._record_iteration(batches, update_time, time.perf_counter() - iteration_start)
             if log_interval is not None and iteration % log_interval == 0:
                 self.dump_logs(iteration)
-            if self.num_timesteps >= total_timesteps:
-                break
         callback.on_training_end()
         return self
 
     def _record_iteration(self, batches: list[EpisodeBatch], update_time: float, iteration_time: float) -> None:
         pre, post = batches[0], batches[-1]
-        self.logger.record("meta/pre_adaptation_return", pre.episode_returns().mean().item())
-        self.logger.record("meta/post_adaptation_return", post.episode_returns().mean().item())
-        self.logger.record("meta/pre_adaptation_success", pre.success.mean().item())
-        self.logger.record("meta/post_adaptation_success", post.success.mean().item())
+        self.logger.record("meta/pre_adaptation_return", pre.task_returns().mean().item())
+        self.logger.record("meta/post_adaptation_return", post.task_returns().mean().item())
+        self.logger.record("meta/pre_adaptation_success", pre.task_success().mean().item())
+        self.logger.record("meta/post_adaptation_success", post.task_success().mean().item())
         self.logger.record("meta/baseline_explained_variance", post.baseline_explained_variance)
         if self.learn_inner_lr:
             self.logger.record("meta/inner_lr_mean", self.inner_step_sizes.log_lrs.exp().mean().item())
@@ -475,7 +525,12 @@ class MetaOnPolicyAlgorithm(OnPolicyAlgorithm):
 
     # Meta-test
     def adapt(
-        self, env: GymEnv | None = None, task: Any = None, n_steps: int = 1, episodes: int | None = None
+        self,
+        env: GymEnv | None = None,
+        task: Any = None,
+        n_steps: int = 1,
+        episodes: int | None = None,
+        inner_lr: float | Sequence[float] | None = None,
     ) -> AdaptedPolicy:
         """Adapt the meta-policy to ``task`` with ``n_steps`` inner steps; the meta-parameters are not changed.
 
@@ -483,11 +538,15 @@ class MetaOnPolicyAlgorithm(OnPolicyAlgorithm):
         :param task: the task (default: the current task of the env's first sub-env)
         :param n_steps: inner steps (0: the meta-policy itself)
         :param episodes: episodes before each step (default ``episodes_per_task``)
+        :param inner_lr: step sizes, one per step (default: ``test_inner_lr``, see :meth:`step_size_schedule`)
         :return: an :class:`AdaptedPolicy` with ``predict``
         """
+        n_steps = check_count("n_steps", n_steps, minimum=0)
         vec_env = self.env if env is None else as_task_vec_env(env, None, None)
         task = vec_env.get_tasks()[0] if task is None else task
-        sampled = self.sample_adaptation([task], n_steps, env=vec_env, episodes=episodes, collect_final=False)
+        sampled = self.sample_adaptation(
+            [task], n_steps, env=vec_env, episodes=episodes, collect_final=False, inner_lr=inner_lr
+        )
         assert sampled is not None
         chain = sampled[1]
         if chain:
@@ -496,10 +555,18 @@ class MetaOnPolicyAlgorithm(OnPolicyAlgorithm):
         return AdaptedPolicy(self, {k: v.detach() for k, v in adapted.items()}, task)
 
 
-def _check_positive_int(**values: int) -> None:
-    for name, value in values.items():
-        if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
-            raise ValueError(f"{name} must be a positive integer, got {value!r}.")
+def _check_loss_weights(weights: Sequence[float] | None, inner_steps: int) -> list[float]:
+    if weights is None:
+        return [0.0] * (inner_steps - 1) + [1.0]
+    message = (
+        f"inner_loss_weights must hold {inner_steps} finite non-negative weights (one per inner step) with a positive sum"
+    )
+    if isinstance(weights, (str, bytes)) or not isinstance(weights, Sequence):
+        raise ValueError(f"{message}, got {weights!r}.")
+    checked = [check_number(f"inner_loss_weights[{i}]", w, non_negative=True) for i, w in enumerate(weights)]
+    if len(checked) != inner_steps or sum(checked) <= 0:
+        raise ValueError(f"{message}, got {list(weights)}.")
+    return checked
 
 
 def _default_n_envs(env: Any, episodes_per_iteration: int) -> int:

@@ -14,13 +14,14 @@ Paper: https://arxiv.org/abs/1906.05374
 
 from __future__ import annotations
 
-import os
 import pathlib
 from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import torch as th
 from torch import nn
+
+from sb3_meta.common.io import atomic_open
 
 __all__ = ["ACTIVATIONS", "LearnedLoss", "PolicyLoss", "RegressionLoss"]
 
@@ -148,17 +149,14 @@ class LearnedLoss(nn.Module):
     # Persistence
     def save(self, path: str | pathlib.Path) -> None:
         """Save the configuration and weights to ``path`` (temporary file, then rename)."""
-        target = pathlib.Path(path)
-        target.parent.mkdir(parents=True, exist_ok=True)
-        temporary = target.with_name(f".{target.name}.tmp")
         payload = {
             "format_version": _FORMAT_VERSION,
             "class": type(self).__name__,
             "config": self.config(),
             "state_dict": {name: value.detach().cpu() for name, value in self.state_dict().items()},
         }
-        th.save(payload, temporary)
-        os.replace(temporary, target)
+        with atomic_open(path) as file:
+            th.save(payload, file)
 
     @classmethod
     def load(cls, path: str | pathlib.Path, device: th.device | str = "cpu") -> LearnedLoss:

@@ -24,6 +24,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from sb3_meta.common.buffers import Episode, EpisodeBatch
+from sb3_meta.common.save_util import AtomicSaveLoadMixin
 from sb3_meta.mql.buffers import ContextReplayBuffer, ContextReplayBufferSamples
 from sb3_meta.mql.policies import ContextActor, ContextCritic, MlpPolicy, MQLPolicy, fused_contexts
 from sb3_meta.mql.propensity import (
@@ -84,7 +85,7 @@ class Trajectory:
         return Episode(self.observations, self.env_actions, self.rewards.astype(np.float32), self.success)
 
 
-class MQL(TD3):
+class MQL(AtomicSaveLoadMixin, TD3):
     """Meta-Q-Learning (MQL) and TD3-context.
 
     TD3 whose actor ``[s, z] → a`` and twin critics ``[s, a, z] → Q`` are conditioned on a context ``z``: the

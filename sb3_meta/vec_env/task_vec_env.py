@@ -124,6 +124,12 @@ class TaskVecEnv(VecMonitor):
             self.venv.env_method("set_task", task, indices=index)
             self._tasks[index] = task
 
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
+        """Seed the task sampler and the sub-envs (a model's ``seed`` reaches the task draw this way, as in SB3)."""
+        if seed is not None:
+            self._task_rng = np.random.default_rng(seed)
+        return super().seed(seed)
+
     def get_tasks(self) -> list[Any]:
         """The current task of every sub-env."""
         return list(self._tasks)

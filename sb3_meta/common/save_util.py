@@ -1,0 +1,122 @@
+"""Save and load for every sb3_meta algorithm: atomic writes, the algorithm's class in the archive, clear errors.
+
+:class:`AtomicSaveLoadMixin` goes before the SB3 base class (``class MQL(AtomicSaveLoadMixin, TD3)``):
+
+- ``save`` and ``save_replay_buffer`` write to a unique temporary file that is renamed into place
+  (:func:`~sb3_meta.common.io.atomic_open`), so a crash leaves the previous file whole, and two
+  processes saving to one path never mix their bytes;
+- the archive records the class that saved it, so loading a ``MetaPPO`` file as ``MetaTRPO`` says so
+  instead of failing deep inside the optimizer state;
+- a file that is not a readable model of the class (truncated, not a zip, a corrupt ``.pth``, a
+  missing ``pytorch_variables.pth``) gets a ``ValueError`` that names the file and what is wrong.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import pathlib
+import pickle
+import zipfile
+from typing import Any, TypeVar
+
+from sb3_meta.common.io import atomic_open
+
+__all__ = ["AtomicSaveLoadMixin", "saved_algorithm"]
+
+SelfMixin = TypeVar("SelfMixin", bound="AtomicSaveLoadMixin")
+#: The key of the data file under which the saving class's name is stored.
+CLASS_KEY = "sb3_meta_algorithm"
+
+
+def _with_suffix(path: str | pathlib.Path, suffix: str) -> pathlib.Path:
+    """SB3's naming: a path without a suffix gets ``.<suffix>`` (``open_path`` does the same)."""
+    target = pathlib.Path(path)
+    return target if target.suffix else target.with_name(f"{target.name}.{suffix}")
+
+
+def saved_algorithm(path: str | pathlib.Path | io.BufferedIOBase) -> str | None:
+    """The name of the class that saved the model at ``path`` (``None`` for files saved without it).
+
+    :raises ValueError: the file is not a zip archive with SB3's ``data`` entry
+    """
+    if isinstance(path, (str, pathlib.Path)):
+        candidate = pathlib.Path(path)
+        path = candidate if candidate.exists() else _with_suffix(candidate, "zip")
+    try:
+        with zipfile.ZipFile(path) as archive:
+            if "data" not in archive.namelist():
+                raise ValueError(f"{path!s} is not a saved model: the archive has no 'data' entry.")
+            data = json.loads(archive.read("data"))
+    except (zipfile.BadZipFile, json.JSONDecodeError, EOFError, OSError) as error:
+        if isinstance(error, FileNotFoundError):
+            raise
+        raise ValueError(f"{path!s} is not a readable saved model ({type(error).__name__}: {error}).") from error
+    finally:
+        if isinstance(path, io.IOBase):
+            path.seek(0)
+    name = data.get(CLASS_KEY)
+    return name if isinstance(name, str) else None
+
+
+class AtomicSaveLoadMixin:
+    """Atomic ``save`` / ``save_replay_buffer`` and checked ``load`` for an SB3 ``BaseAlgorithm`` subclass."""
+
+    def save(self, path: str | pathlib.Path | io.BufferedIOBase, exclude: Any = None, include: Any = None) -> None:
+        """Save like SB3 (a ``.zip`` is added to a path without suffix), through a temporary file renamed into place."""
+        setattr(self, CLASS_KEY, type(self).__name__)
+        if not isinstance(path, (str, pathlib.Path)):
+            super().save(path, exclude, include)  # type: ignore[misc]
+            return
+        with atomic_open(_with_suffix(path, "zip")) as file:
+            super().save(file, exclude, include)  # type: ignore[misc]
+
+    def save_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase) -> None:
+        """Save the replay buffer like SB3 (``.pkl`` added to a path without suffix), atomically."""
+        if not isinstance(path, (str, pathlib.Path)):
+            super().save_replay_buffer(path)  # type: ignore[misc]
+            return
+        with atomic_open(_with_suffix(path, "pkl")) as file:
+            super().save_replay_buffer(file)  # type: ignore[misc]
+
+    @classmethod
+    def load(  # type: ignore[misc]
+        cls: type[SelfMixin],
+        path: str | pathlib.Path | io.BufferedIOBase,
+        env: Any = None,
+        device: Any = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        **kwargs: Any,
+    ) -> SelfMixin:
+        """Load like SB3; a file that is not a readable model of this class gets a clear ``ValueError``."""
+        saved = saved_algorithm(path)
+        if saved is not None and saved != cls.__name__:
+            raise ValueError(f"{path!s} holds a {saved} model, not a {cls.__name__}: load it with {saved}.load.")
+        try:
+            model = super().load(  # type: ignore[misc]
+                path, env, device, custom_objects, print_system_info, force_reset, **kwargs
+            )
+        except FileNotFoundError:
+            raise
+        except (zipfile.BadZipFile, KeyError, EOFError, AssertionError, RuntimeError, pickle.UnpicklingError) as error:
+            raise ValueError(f"{path!s} is not a readable {cls.__name__} model ({type(error).__name__}: {error}).") from error
+        except ValueError as error:
+            raise ValueError(f"{path!s} is not a readable {cls.__name__} model: {error}") from error
+        if not isinstance(model, cls):
+            raise ValueError(f"{path!s} holds a {type(model).__name__}, not a {cls.__name__}.")
+        if model._get_torch_save_params()[1]:  # type: ignore[attr-defined]
+            _require_entry(path, "pytorch_variables.pth", cls.__name__)
+        return model
+
+
+def _require_entry(path: str | pathlib.Path | io.BufferedIOBase, entry: str, class_name: str) -> None:
+    if isinstance(path, (str, pathlib.Path)):
+        candidate = pathlib.Path(path)
+        path = candidate if candidate.exists() else _with_suffix(candidate, "zip")
+    else:
+        path.seek(0)
+    with zipfile.ZipFile(path) as archive:
+        if entry not in archive.namelist():
+            raise ValueError(f"{path!s} is not a complete {class_name} model: the archive lacks {entry}.")

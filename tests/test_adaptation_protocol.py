@@ -1,0 +1,103 @@
+"""Test-time step sizes and MAML's fixed-timestep evaluation protocol (the Table 4 fixes)."""
+
+import numpy as np
+import pytest
+import torch as th
+
+import sb3_meta
+from sb3_meta import GoalTask, MetaPPO, MetaTRPO, evaluate_adaptation
+from sb3_meta.common.buffers import collect_episodes
+
+TINY = {"net_arch": [8]}
+
+
+def make_model(algo=MetaTRPO, **kwargs):
+    env = sb3_meta.Navigation2DEnv(n_envs=8, seed=0)
+    options = {"meta_batch_size": 2, "episodes_per_task": 2, "policy_kwargs": TINY, "seed": 0, **kwargs}
+    return algo("MlpPolicy", env, **options)
+
+
+def sizes(model, n_steps, inner_lr=None):
+    return model.describe_step_sizes(n_steps, inner_lr)
+
+
+def test_default_test_time_step_sizes_halve_after_the_trained_steps():
+    # MAML's evaluation: alpha for the first step, alpha / 2 for every later one
+    assert sizes(make_model(inner_lr=0.1), 4) == pytest.approx([0.1, 0.05, 0.05, 0.05])
+    # trained steps keep the training step size; only the steps past them are halved
+    assert sizes(make_model(inner_lr=0.2, inner_steps=2), 3) == pytest.approx([0.2, 0.2, 0.1])
+
+
+def test_explicit_step_sizes_last_one_repeats_and_is_saved(tmp_path):
+    model = make_model(inner_lr=0.1, test_inner_lr=[0.3, 0.2])
+    assert sizes(model, 4) == pytest.approx([0.3, 0.2, 0.2, 0.2])
+    assert sizes(model, 2, inner_lr=0.05) == pytest.approx([0.05, 0.05])  # a call's own schedule wins
+    model.save(tmp_path / "model")
+    loaded = MetaTRPO.load(tmp_path / "model.zip")
+    assert loaded.test_inner_lr == [0.3, 0.2]
+    assert sizes(loaded, 3) == pytest.approx([0.3, 0.2, 0.2])
+
+
+def test_learned_step_sizes_keep_their_own():
+    model = make_model(learn_inner_lr=True, inner_lr=0.1)
+    with th.no_grad():
+        model.inner_step_sizes.log_lrs.fill_(np.log(0.07))
+    assert sizes(model, 3) == pytest.approx([0.07, 0.07, 0.07])
+
+
+def test_step_sizes_change_the_adapted_parameters():
+    model = make_model()
+    task = GoalTask((0.3, -0.2))
+    th.manual_seed(0)
+    small = model.adapt(task=task, n_steps=1, inner_lr=0.01).parameters
+    th.manual_seed(0)
+    large = model.adapt(task=task, n_steps=1, inner_lr=0.5).parameters
+    theta = {k: v.detach() for k, v in model.functional.split(model.functional.parameters())[0].items()}
+    for name in small:
+        moved_small = float((small[name] - theta[name]).norm())
+        moved_large = float((large[name] - theta[name]).norm())
+        assert moved_large == pytest.approx(50 * moved_small, rel=2e-2)  # float32 differences of small moves
+
+
+@pytest.mark.parametrize("bad", [0.0, -0.1, float("nan"), float("inf"), "0.1", [], [0.1, -1.0]])
+def test_bad_step_sizes(bad):
+    with pytest.raises(ValueError, match="test_inner_lr"):
+        make_model(test_inner_lr=bad)
+    with pytest.raises(ValueError, match="inner_lr"):
+        make_model().adapt(task=GoalTask((0.1, 0.1)), inner_lr=bad)
+
+
+def test_fixed_timestep_batches_keep_every_path_that_ended():
+    # MAML's sampler: each sub-env runs batch_timesteps / k steps; every episode that ended in them counts
+    env = sb3_meta.Navigation2DEnv(n_envs=4, seed=0, max_episode_steps=10)
+    tasks = [GoalTask((0.3, 0.0)), GoalTask((-0.45, 0.45))]  # reached in 3 steps / never within 10
+    actor = {0: np.array([1.0, 0.0]), 1: np.array([0.0, 0.0])}
+
+    def make_actor(assignment):
+        return lambda obs: np.stack([actor[int(i)] for i in assignment]).astype(np.float32)
+
+    episodes, _ = collect_episodes(env, tasks, None, make_actor, batch_timesteps=40)
+    # task 0: 2 sub-envs x 20 steps, episodes of 3 steps -> 6 complete each (the 2-step tail is dropped)
+    assert len(episodes[0]) == 12 and all(len(e) == 3 and e.success for e in episodes[0])
+    # task 1: 2 sub-envs x 20 steps of 10-step episodes -> 2 each
+    assert len(episodes[1]) == 4 and all(len(e) == 10 and not e.success for e in episodes[1])
+    with pytest.raises(ValueError, match="too small"):
+        collect_episodes(env, tasks[1:], None, make_actor, batch_timesteps=12)  # 3 steps per sub-env, H=10
+    with pytest.raises(ValueError, match="either n_episodes or batch_timesteps"):
+        collect_episodes(env, tasks, 2, make_actor, batch_timesteps=40)
+
+
+def test_evaluate_adaptation_with_the_papers_protocol():
+    model = make_model(MetaPPO)
+    test_env = sb3_meta.Navigation2DEnv(n_envs=8, seed=1, split="test")
+    goals = test_env.sample_tasks(2, seed=0)
+    result = evaluate_adaptation(model, test_env, tasks=goals, adapt_steps=(0, 1, 2), batch_timesteps=400)
+    assert result.protocol == "batch_timesteps" and result.batch_timesteps == 400
+    assert result.episodes_per_task >= 4  # 4 sub-envs x 100 steps per task: at least one path each
+    assert result.step_sizes == pytest.approx([0.1, 0.05])
+    assert "batches of 400 timesteps" in result.table() and "step sizes 0.1, 0.05" in result.table()
+    assert all(np.isfinite(result.returns[k]).all() for k in (0, 1, 2))
+    episodes = evaluate_adaptation(model, test_env, tasks=goals, adapt_steps=(0, 1), episodes_per_task=3)
+    assert episodes.protocol == "episodes" and "2 tasks x 3 episodes" in episodes.table()
+    with pytest.raises(ValueError, match="not both"):
+        evaluate_adaptation(model, test_env, tasks=goals, episodes_per_task=3, batch_timesteps=400)
