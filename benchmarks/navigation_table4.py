@@ -104,8 +104,10 @@ def train(args: argparse.Namespace) -> None:
 
 
 def evaluate(args: argparse.Namespace) -> None:
-    test_env = sb3_meta.Navigation2DEnv(n_envs=400, seed=TEST_SEED, split="test")
-    goals = test_env.sample_tasks(TEST_GOALS, split="test", seed=TEST_SEED)
+    # MAML's sampler: 40 sub-envs of H=100 steps per goal make the 4,000-timestep batch; ours: 20 episodes per goal
+    paper_env = sb3_meta.Navigation2DEnv(n_envs=TEST_GOALS * 40, seed=TEST_SEED, split="test")
+    episodes_env = sb3_meta.Navigation2DEnv(n_envs=TEST_GOALS * 20, seed=TEST_SEED, split="test")
+    goals = paper_env.sample_tasks(TEST_GOALS, split="test", seed=TEST_SEED)
     for folder in sorted(RESULTS.iterdir()):
         run_file, model_file = folder / "run.json", MODELS / f"{folder.name}.zip"
         if not run_file.exists() or not model_file.exists():
@@ -115,9 +117,13 @@ def evaluate(args: argparse.Namespace) -> None:
         run = json.loads(run_file.read_text())
         model = ALGOS[run["algo"]][0].load(model_file, device="cpu")
         results: dict[str, Any] = {"goals": TEST_GOALS, "goal_seed": TEST_SEED}
-        for protocol, options in (("paper", {"batch_timesteps": 4000}), ("episodes", {"episodes_per_task": 20})):
+        protocols = (
+            ("paper", paper_env, {"batch_timesteps": 4000}),
+            ("episodes", episodes_env, {"episodes_per_task": 20}),
+        )
+        for protocol, env, options in protocols:
             th.manual_seed(TEST_SEED)
-            result = evaluate_adaptation(model, test_env, tasks=goals, adapt_steps=ADAPT_STEPS, **options)
+            result = evaluate_adaptation(model, env, tasks=goals, adapt_steps=ADAPT_STEPS, **options)
             results[protocol] = {"summary": result.summary(), "protocol": result.protocol, "step_sizes": result.step_sizes}
             print(f"{folder.name} ({protocol} protocol)\n{result.table()}", flush=True)
         results["date"] = datetime.date.today().isoformat()

@@ -8,14 +8,18 @@ from __future__ import annotations
 
 import math
 import numbers
-from collections.abc import Sequence
+import warnings
+from collections.abc import Iterable, Sequence
 from typing import Any
+
+import torch as th
 
 __all__ = [
     "check_count",
     "check_number",
     "check_range",
     "check_step_sizes",
+    "finite_update",
 ]
 
 
@@ -63,3 +67,31 @@ def check_step_sizes(name: str, value: Any) -> tuple[float, ...]:
             f"{name} must be a positive number or a non-empty sequence of them (one per inner step), got {value!r}."
         )
     return tuple(check_number(f"{name}[{i}]" if len(values) > 1 else name, v, positive=True) for i, v in enumerate(values))
+
+
+def finite_update(loss: th.Tensor, parameters: Iterable[th.Tensor], update: str) -> bool:
+    """Whether an update may be applied: ``loss`` and every gradient of ``parameters`` are finite.
+
+    Call it after ``backward()`` and before ``optimizer.step()``; when it returns ``False`` it has
+    warned and cleared the gradients, so that skipping the step leaves the parameters and the
+    optimizer's state exactly as they were (no NaN ever reaches a parameter or a checkpoint).
+
+    :param loss: the loss that was back-propagated
+    :param parameters: the parameters about to be updated
+    :param update: what the update is, for the warning (e.g. ``"MetaPPO's outer step"``)
+    """
+    parameters = list(parameters)
+    grads = [p.grad for p in parameters if p.grad is not None]
+    finite = bool(th.isfinite(loss.detach()).all())
+    if finite and grads:
+        finite = bool(th.isfinite(th.nn.utils.get_total_norm(grads)))
+    if not finite:
+        warnings.warn(
+            f"Skipped {update}: its loss or gradient is not finite (loss {float(loss.detach().sum())}). "
+            "The parameters are unchanged; see train/skipped_updates in the logs.",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+        for p in parameters:
+            p.grad = None
+    return finite

@@ -38,8 +38,9 @@ def _make(
     env_id: str, split: str, n_envs: int, seed: int | None, vec_env_cls: type[VecEnv] | None, **kwargs: Any
 ) -> TaskVecEnv:
     vec_env_kwargs = kwargs.pop("vec_env_kwargs", None)
+    check_finite = kwargs.pop("check_finite", True)
     env_kwargs = {**kwargs.pop("env_kwargs", {}), **kwargs}
-    return make_meta_vec_env(env_id, n_envs, split, seed, vec_env_cls, env_kwargs, vec_env_kwargs)
+    return make_meta_vec_env(env_id, n_envs, split, seed, vec_env_cls, env_kwargs, vec_env_kwargs, check_finite=check_finite)
 
 
 def _constructor(env_id: str, name: str) -> Callable[..., TaskVecEnv]:
@@ -55,7 +56,8 @@ def _constructor(env_id: str, name: str) -> Callable[..., TaskVecEnv]:
     :param n_envs: number of sub-environments
     :param seed: seeds task sampling and resets
     :param vec_env_cls: VecEnv class (default: the family's native one, else ``DummyVecEnv``)
-    :param kwargs: the env's constructor arguments (and ``env_kwargs``, ``vec_env_kwargs``)
+    :param kwargs: the env's constructor arguments (and ``env_kwargs``, ``vec_env_kwargs``, ``check_finite``: see
+        :func:`~sb3_meta.vec_env.make_meta_vec_env`)
     """
     return constructor
 

@@ -203,6 +203,7 @@ class MetaOnPolicyAlgorithm(AtomicSaveLoadMixin, OnPolicyAlgorithm):
         self.baseline_reg = baseline_reg
         self.sample_without_replacement = sample_without_replacement
         self._env_time = self._collect_time = 0.0
+        self._skipped_updates = 0
         if self.env is not None and sample_without_replacement:
             self.env.sample_tasks(meta_batch_size, split="train", replace=False)  # fails early if the split is too small
         if _init_setup_model:

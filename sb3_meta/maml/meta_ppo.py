@@ -10,6 +10,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
 
 from sb3_meta.common.buffers import EpisodeBatch
+from sb3_meta.common.checks import check_count, check_number, finite_update
 from sb3_meta.maml.base import MetaOnPolicyAlgorithm, Params
 
 __all__ = ["MetaPPO"]
@@ -55,14 +56,11 @@ class MetaPPO(MetaOnPolicyAlgorithm):
         max_grad_norm: float = 0.5,
         **kwargs: Any,
     ) -> None:
-        if n_epochs < 1:
-            raise ValueError(f"n_epochs must be at least 1, got {n_epochs}.")
-        if clip_range <= 0:
-            raise ValueError(f"clip_range must be positive, got {clip_range}.")
-        self.n_epochs = n_epochs
-        self.clip_range = clip_range
-        self.kl_coef = kl_coef
-        self.target_kl = target_kl
+        self.n_epochs = check_count("n_epochs", n_epochs)
+        self.clip_range = check_number("clip_range", clip_range, positive=True)
+        self.kl_coef = check_number("kl_coef", kl_coef, non_negative=True)
+        self.target_kl = None if target_kl is None else check_number("target_kl", target_kl, positive=True)
+        max_grad_norm = check_number("max_grad_norm", max_grad_norm, positive=True)
         super().__init__(
             policy,
             env,
@@ -118,6 +116,9 @@ class MetaPPO(MetaOnPolicyAlgorithm):
                 clipped_total += weight * float((((ratio - 1).abs() > self.clip_range).float() * mask).sum() / n)
             self.policy.optimizer.zero_grad()
             loss.backward()
+            if not finite_update(loss, self.meta_parameters(), "MetaPPO's outer step"):
+                self._skipped_updates += 1
+                break
             th.nn.utils.clip_grad_norm_(self.meta_parameters(), self.max_grad_norm)
             self.policy.optimizer.step()
             losses.append(loss.item())
@@ -125,6 +126,9 @@ class MetaPPO(MetaOnPolicyAlgorithm):
             clip_fractions.append(clipped_total)
             if self.target_kl is not None and kl_total.item() > 1.5 * self.target_kl:
                 break
+        self.logger.record("train/skipped_updates", self._skipped_updates)
+        if not losses:
+            return
         self.logger.record("train/loss", losses[-1])
         self.logger.record("train/kl", kls[-1])
         self.logger.record("train/clip_fraction", clip_fractions[-1])

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
 
@@ -13,6 +14,7 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
 from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
 from sb3_meta.common.buffers import EpisodeBatch
+from sb3_meta.common.checks import check_count, check_number, check_range
 from sb3_meta.maml.base import MetaOnPolicyAlgorithm, Params
 
 __all__ = ["MetaTRPO"]
@@ -60,16 +62,14 @@ class MetaTRPO(MetaOnPolicyAlgorithm):
         hvp_subsample: float = 1.0,
         **kwargs: Any,
     ) -> None:
-        if target_kl <= 0:
-            raise ValueError(f"target_kl must be positive, got {target_kl}.")
-        if not 0 < hvp_subsample <= 1:
-            raise ValueError(f"hvp_subsample must be in (0, 1], got {hvp_subsample}.")
-        self.hvp_subsample = hvp_subsample
-        self.target_kl = target_kl
-        self.cg_max_steps = cg_max_steps
-        self.cg_damping = cg_damping
-        self.line_search_shrinking_factor = line_search_shrinking_factor
-        self.line_search_max_iter = line_search_max_iter
+        self.hvp_subsample = check_range("hvp_subsample", hvp_subsample, 0.0, 1.0, low_open=True)
+        self.target_kl = check_number("target_kl", target_kl, positive=True)
+        self.cg_max_steps = check_count("cg_max_steps", cg_max_steps)
+        self.cg_damping = check_number("cg_damping", cg_damping, non_negative=True)
+        self.line_search_shrinking_factor = check_range(
+            "line_search_shrinking_factor", line_search_shrinking_factor, 0.0, 1.0, low_open=True, high_open=True
+        )
+        self.line_search_max_iter = check_count("line_search_max_iter", line_search_max_iter)
         super().__init__(
             policy,
             env,
@@ -191,6 +191,9 @@ class MetaTRPO(MetaOnPolicyAlgorithm):
         new_chain, shared = self.adapt_parameters(dict(self.functional.parameters()), batches[:-1], create_graph=True)
         surrogate, _ = self.outer_objective(new_chain, shared, batches, old_dists)
         policy_gradient = flat_grad(surrogate, meta_params, retain_graph=True)  # type: ignore[arg-type]
+        if not (th.isfinite(surrogate) and th.isfinite(policy_gradient).all()):
+            self._skip_update(f"the surrogate ({surrogate.item()}) or its gradient is not finite")
+            return
         if self.hvp_subsample < 1.0:
             # The KL Hessian on a random subset of the tasks (TRPO's sub-sampled Fisher-vector products)
             n_tasks = batches[0].n_tasks
@@ -204,6 +207,9 @@ class MetaTRPO(MetaOnPolicyAlgorithm):
 
         search_direction = conjugate_gradient_solver(hessian_vector_product, policy_gradient, max_iter=self.cg_max_steps)
         curvature = float(search_direction @ hessian_vector_product(search_direction))
+        if not (np.isfinite(curvature) and th.isfinite(search_direction).all()):
+            self._skip_update(f"the conjugate-gradient step is not finite (curvature {curvature})")
+            return
         max_step = np.sqrt(2 * self.target_kl / max(curvature, 1e-12))
         original = parameters_to_vector(meta_params).detach()
         old_surrogate = surrogate.item()
@@ -225,12 +231,23 @@ class MetaTRPO(MetaOnPolicyAlgorithm):
             if not accepted:
                 vector_to_parameters(original, meta_params)
 
+        self.logger.record("train/skipped_updates", self._skipped_updates)
         self.logger.record("train/surrogate", old_surrogate)
         self.logger.record("train/kl", new_kl if accepted else 0.0)
         self.logger.record("train/surrogate_improvement", improvement if accepted else 0.0)
         self.logger.record("train/line_search_steps", line_search_steps)
         self.logger.record("train/line_search_success", float(accepted))
         self.logger.record("train/step_norm", float(coefficient * max_step * search_direction.norm()) if accepted else 0.0)
+
+    def _skip_update(self, reason: str) -> None:
+        self._skipped_updates += 1
+        warnings.warn(
+            f"Skipped MetaTRPO's outer step: {reason}. The parameters are unchanged; see train/skipped_updates.",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+        self.logger.record("train/skipped_updates", self._skipped_updates)
+        self.logger.record("train/line_search_success", 0.0)
 
     def learn(
         self: SelfMetaTRPO,

@@ -24,6 +24,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from sb3_meta.common.buffers import Episode, EpisodeBatch
+from sb3_meta.common.checks import check_count, check_number, check_range, finite_update
 from sb3_meta.common.save_util import AtomicSaveLoadMixin
 from sb3_meta.mql.buffers import ContextReplayBuffer, ContextReplayBufferSamples
 from sb3_meta.mql.policies import ContextActor, ContextCritic, MlpPolicy, MQLPolicy, fused_contexts
@@ -202,21 +203,34 @@ class MQL(AtomicSaveLoadMixin, TD3):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
-        if not isinstance(history_length, (int, np.integer)) or isinstance(history_length, bool) or history_length < 1:
-            raise ValueError(f"history_length must be a positive integer (steps of context), got {history_length!r}.")
-        for name, value in (
-            ("episodes_per_task", episodes_per_task),
-            ("adaptation_batch_multiplier", adaptation_batch_multiplier),
-            ("context_size", context_size),
-        ):
-            if not isinstance(value, (int, np.integer)) or value < 1:
-                raise ValueError(f"{name} must be a positive integer, got {value!r}.")
-        if adaptation_new_steps < 0 or adaptation_meta_steps < 0:
-            raise ValueError("adaptation_new_steps and adaptation_meta_steps must be non-negative.")
-        if beta_clip <= 0 or propensity_reg <= 0:
-            raise ValueError(f"beta_clip and propensity_reg must be positive, got {beta_clip} and {propensity_reg}.")
-        if proximal_coef is not None and proximal_coef < 0:
-            raise ValueError(f"proximal_coef must be non-negative (or None for 1 - ESS), got {proximal_coef}.")
+        history_length = check_count("history_length", history_length)
+        episodes_per_task = check_count("episodes_per_task", episodes_per_task)
+        adaptation_batch_multiplier = check_count("adaptation_batch_multiplier", adaptation_batch_multiplier)
+        context_size = check_count("context_size", context_size)
+        adaptation_new_steps = check_count("adaptation_new_steps", adaptation_new_steps, minimum=0)
+        adaptation_meta_steps = check_count("adaptation_meta_steps", adaptation_meta_steps, minimum=0)
+        beta_clip = check_number("beta_clip", beta_clip, positive=True)
+        propensity_reg = check_number("propensity_reg", propensity_reg, positive=True)
+        propensity_max_iter = check_count("propensity_max_iter", propensity_max_iter)
+        if propensity_train_samples is not None:
+            propensity_train_samples = check_count("propensity_train_samples", propensity_train_samples)
+        if proximal_coef is not None:
+            proximal_coef = check_number("proximal_coef", proximal_coef, non_negative=True)
+        if adaptation_learning_rate is not None:
+            adaptation_learning_rate = check_number("adaptation_learning_rate", adaptation_learning_rate, positive=True)
+        if not callable(learning_rate):
+            learning_rate = check_number("learning_rate", learning_rate, positive=True)
+        buffer_size = check_count("buffer_size", buffer_size)
+        learning_starts = check_count("learning_starts", learning_starts, minimum=0)
+        batch_size = check_count("batch_size", batch_size)
+        tau = check_range("tau", tau, 0.0, 1.0, low_open=True)
+        gamma = check_range("gamma", gamma, 0.0, 1.0)
+        policy_delay = check_count("policy_delay", policy_delay)
+        gradient_steps = check_count("gradient_steps", gradient_steps, minimum=-1)
+        target_policy_noise = check_number("target_policy_noise", target_policy_noise, non_negative=True)
+        target_noise_clip = check_number("target_noise_clip", target_noise_clip, non_negative=True)
+        if n_envs is not None:
+            n_envs = check_count("n_envs", n_envs)
         if replay_buffer_class is not None and not issubclass(replay_buffer_class, ContextReplayBuffer):
             raise ValueError(f"MQL needs a ContextReplayBuffer (sub)class, got {replay_buffer_class.__name__}.")
         if env is not None:  # None only while loading
@@ -269,6 +283,7 @@ class MQL(AtomicSaveLoadMixin, TD3):
         self.normalize_beta = normalize_beta
         self.is_adapted = False
         self.adaptation_info: dict[str, float] = {}
+        self._skipped_updates = 0
         if _init_setup_model:
             self._setup_model()
 
@@ -436,6 +451,9 @@ class MQL(AtomicSaveLoadMixin, TD3):
             critic_loss = critic_loss + proximal * self.theta_meta.squared_distance(self.critic, "critic")
         self.critic.optimizer.zero_grad()
         critic_loss.backward()
+        if not finite_update(critic_loss, self.critic.parameters(), "MQL's critic step"):
+            self._skipped_updates += 1
+            return float("nan"), None
         self.critic.optimizer.step()
         actor_loss_value = None
         if self._n_updates % self.policy_delay == 0:
@@ -450,6 +468,9 @@ class MQL(AtomicSaveLoadMixin, TD3):
                 actor_loss = actor_loss + proximal * self.theta_meta.squared_distance(self.actor, "actor")
             self.actor.optimizer.zero_grad()
             actor_loss.backward()
+            if not finite_update(actor_loss, self.actor.parameters(), "MQL's actor step"):
+                self._skipped_updates += 1
+                return critic_loss.item(), None
             self.actor.optimizer.step()
             actor_loss_value = actor_loss.item()
             polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
@@ -470,6 +491,8 @@ class MQL(AtomicSaveLoadMixin, TD3):
             if actor_loss is not None:
                 actor_losses.append(actor_loss)
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/skipped_updates", self._skipped_updates)
+        critic_losses = [loss for loss in critic_losses if np.isfinite(loss)] or [float("nan")]
         if actor_losses:
             self.logger.record("train/actor_loss", np.mean(actor_losses))
         self.logger.record("train/critic_loss", np.mean(critic_losses))
@@ -569,7 +592,8 @@ class MQL(AtomicSaveLoadMixin, TD3):
         self._check_trained()
         vec_env = self.env if env is None else as_task_vec_env(env, None, None)
         task = vec_env.get_tasks()[0] if task is None else task
-        trajectories = self.collect_trajectories(vec_env, [task], None, episodes or self.episodes_per_task, deterministic)
+        episodes = self.episodes_per_task if episodes is None else check_count("episodes", episodes)
+        trajectories = self.collect_trajectories(vec_env, [task], None, episodes, deterministic)
         if vec_env is self.env and self._last_obs is not None:
             self._restart_training_episodes()
         return self.adapt_to_trajectories(trajectories[0])
@@ -705,6 +729,8 @@ class MQL(AtomicSaveLoadMixin, TD3):
         episodes: int | None = None,
         collect_final: bool = True,
         deterministic: bool = True,
+        inner_lr: Any = None,
+        batch_timesteps: int | None = None,
     ) -> tuple[list[EpisodeBatch], list[list[MQL]]]:
         """The meta-test protocol of :func:`~sb3_meta.common.evaluation.evaluate_adaptation`.
 
@@ -716,7 +742,14 @@ class MQL(AtomicSaveLoadMixin, TD3):
         :return: ``batches[k]`` (an :class:`EpisodeBatch` per round) and ``chain[k-1]`` (the adapted models)
         """
         vec_env = self.env if env is None else as_task_vec_env(env, None, None)
-        episodes = episodes or self.episodes_per_task
+        if inner_lr is not None:
+            raise ValueError("inner_lr does not apply to MQL, which adapts by propensity-weighted TD3 steps.")
+        if batch_timesteps is not None:
+            raise ValueError("MQL's meta-test protocol collects whole episodes: use episodes_per_task, not batch_timesteps.")
+        n_steps = check_count("n_steps", n_steps, minimum=0)
+        if len(tasks) == 0:
+            raise ValueError("sample_adaptation needs at least one task, got none.")
+        episodes = self.episodes_per_task if episodes is None else check_count("episodes", episodes)
         can_adapt = (
             self.adaptation and self._n_updates > 0 and self.replay_buffer is not None and self.replay_buffer.size() > 0
         )

@@ -45,6 +45,7 @@ def make_meta_vec_env(
     env_kwargs: dict[str, Any] | None = None,
     vec_env_kwargs: dict[str, Any] | None = None,
     monitor_filename: str | None = None,
+    check_finite: bool = True,
 ) -> TaskVecEnv:
     """Make a :class:`TaskVecEnv` over ``n_envs`` envs of ``env_id``, each given a task of ``split``.
 
@@ -57,6 +58,7 @@ def make_meta_vec_env(
     :param env_kwargs: keyword arguments of the env's constructor
     :param vec_env_kwargs: keyword arguments of ``vec_env_cls``
     :param monitor_filename: a ``VecMonitor`` CSV log, ``None`` for none
+    :param check_finite: stop with a ``ValueError`` at a non-finite observation or reward (SB3's ``VecCheckNan``)
     """
     if not isinstance(n_envs, int) or isinstance(n_envs, bool) or n_envs < 1:
         raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}.")
@@ -76,7 +78,7 @@ def make_meta_vec_env(
         venv = vec_env_cls(factories, **(vec_env_kwargs or {}))  # type: ignore[call-arg, arg-type]
     if seed is not None:
         venv.seed(seed)
-    env = TaskVecEnv(venv, split=split, seed=seed, filename=monitor_filename)
+    env = TaskVecEnv(venv, split=split, seed=seed, filename=monitor_filename, check_finite=check_finite)
     env.set_tasks(env.sample_tasks(n_envs))
     env.reset()
     return env

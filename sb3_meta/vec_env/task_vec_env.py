@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import time
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -12,6 +13,7 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
+from sb3_meta.common.checks import check_count
 from sb3_meta.common.tasks import check_split
 
 __all__ = ["EpisodeRecord", "TaskVecEnv", "check_meta_vec_env"]
@@ -65,11 +67,20 @@ class TaskVecEnv(VecMonitor):
     :meth:`reset` after it to start fresh episodes on the new tasks. :meth:`reset` drops the
     partial episodes of the old ones.
 
+    Like SB3's ``VecCheckNan`` (on by default here), a non-finite observation or reward stops
+    everything with a ``ValueError`` that names the sub-env, its task and the step, before a NaN
+    can reach a network or a checkpoint.
+
+    Completed episodes are kept in :attr:`episodes` until :meth:`pop_episodes` takes them; only the
+    latest ``max_episode_records`` are kept, so a long run that never pops stays bounded.
+
     :param venv: the VecEnv to wrap
     :param split: the split :meth:`sample_tasks` draws from by default (``"train"`` or ``"test"``)
     :param seed: seeds the task sampler (the same seed gives the same task sequence)
     :param filename: passed to ``VecMonitor`` (a CSV log of episodes), ``None`` for none
     :param info_keywords: passed to ``VecMonitor``
+    :param check_finite: raise on a non-finite observation or reward (``False``: pass them through)
+    :param max_episode_records: how many completed episodes :attr:`episodes` keeps at most
     """
 
     def __init__(
@@ -79,14 +90,17 @@ class TaskVecEnv(VecMonitor):
         seed: int | None = None,
         filename: str | None = None,
         info_keywords: tuple[str, ...] = (),
+        check_finite: bool = True,
+        max_episode_records: int = 100_000,
     ) -> None:
         check_meta_vec_env(venv)
         super().__init__(venv, filename=filename, info_keywords=info_keywords)
         self.split = check_split(split)
+        self.check_finite = check_finite
         self._task_rng = np.random.default_rng(seed)
         self._tasks: list[Any] = self.venv.env_method("get_task")
         self._episode_success = np.zeros(self.num_envs, dtype=bool)
-        self.episodes: list[EpisodeRecord] = []
+        self.episodes: deque[EpisodeRecord] = deque(maxlen=check_count("max_episode_records", max_episode_records))
         self._check_spaces()
 
     def _check_spaces(self) -> None:
@@ -137,11 +151,33 @@ class TaskVecEnv(VecMonitor):
     # Episodes
     def reset(self) -> VecEnvObs:
         self._episode_success[:] = False
-        return super().reset()
+        observations = super().reset()
+        if self.check_finite:
+            self._check_finite(observations, None, "reset")
+        return observations
+
+    def _check_finite(self, observations: VecEnvObs, rewards: np.ndarray | None, where: str) -> None:
+        """Raise a ``ValueError`` naming the first sub-env whose observation or reward is not finite."""
+        arrays = list(observations.values()) if isinstance(observations, dict) else [observations]
+        checks = [("observation", np.asarray(a).reshape(self.num_envs, -1)) for a in arrays if np.asarray(a).dtype.kind == "f"]
+        if rewards is not None:
+            checks.append(("reward", np.asarray(rewards, dtype=np.float64).reshape(self.num_envs, -1)))
+        for what, values in checks:
+            finite = np.isfinite(values).all(axis=1)
+            if not finite.all():
+                i = int(np.flatnonzero(~finite)[0])
+                step = "at reset" if where == "reset" else f"at step {int(self.episode_lengths[i]) + 1} of its episode"
+                raise ValueError(
+                    f"Sub-env {i} returned a non-finite {what} {values[i].tolist()} {step} on task {self._tasks[i]!r}. "
+                    "A NaN or inf would spread to every parameter; fix the environment, or build the TaskVecEnv with "
+                    "check_finite=False to let such values through."
+                )
 
     def step_wait(self) -> VecEnvStepReturn:
         # VecMonitor's bookkeeping, done in numpy with a Python loop over the finished episodes only.
         observations, rewards, dones, infos = self.venv.step_wait()
+        if self.check_finite:
+            self._check_finite(observations, rewards, "step")
         self.episode_returns += rewards
         self.episode_lengths += 1
         for i, info in enumerate(infos):
@@ -180,8 +216,9 @@ class TaskVecEnv(VecMonitor):
         return observations, rewards, dones, infos
 
     def pop_episodes(self) -> list[EpisodeRecord]:
-        """Return the episodes completed since the last call and forget them."""
-        episodes, self.episodes = self.episodes, []
+        """Return the episodes completed since the last call (at most ``max_episode_records``) and forget them."""
+        episodes = list(self.episodes)
+        self.episodes.clear()
         return episodes
 
     def episodes_by_task(self, episodes: Sequence[EpisodeRecord] | None = None) -> dict[Any, list[EpisodeRecord]]:
