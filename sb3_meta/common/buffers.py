@@ -13,21 +13,27 @@ from gymnasium import spaces
 
 from sb3_meta.common.baselines import discounted_returns, fit_linear_baseline, gae_advantages
 from sb3_meta.common.checks import check_count
+from sb3_meta.vec_env.task_vec_env import get_task_vec_env
 
 if TYPE_CHECKING:
-    from sb3_meta.vec_env import TaskVecEnv
+    from stable_baselines3.common.vec_env import VecEnv
 
 __all__ = ["Episode", "EpisodeBatch", "collect_episodes"]
 
 
 @dataclass
 class Episode:
-    """One complete episode: ``observations (L, d)``, ``actions (L, A)`` or ``(L,)``, ``rewards (L,)``, ``success``."""
+    """One complete episode: ``observations (L, d)``, ``actions (L, A)`` or ``(L,)``, ``rewards (L,)``, ``success``.
+
+    ``raw_return`` is the episode's return as the TaskVecEnv recorded it, below any ``VecNormalize``
+    (``None``: the sum of ``rewards``).
+    """
 
     observations: np.ndarray
     actions: np.ndarray
     rewards: np.ndarray
     success: bool
+    raw_return: float | None = None
 
     def __len__(self) -> int:
         return len(self.rewards)
@@ -39,8 +45,9 @@ class EpisodeBatch:
 
     ``observations (T, E, H, d)``, ``actions (T, E, H, A)`` (``(T, E, H)`` for Discrete),
     ``rewards``, ``mask`` (1 on real steps), ``advantages`` and ``returns`` ``(T, E, H)``;
-    ``success`` and ``episode_mask`` (1 for real episodes) ``(T, E)``. Tasks with fewer than E
-    episodes (MAML's fixed-timestep batches) are padded with empty episodes.
+    ``success``, ``episode_mask`` (1 for real episodes) and ``raw_returns`` (the returns before any
+    reward normalization) ``(T, E)``. Tasks with fewer than E episodes (MAML's fixed-timestep
+    batches) are padded with empty episodes.
     """
 
     observations: th.Tensor
@@ -49,6 +56,7 @@ class EpisodeBatch:
     mask: th.Tensor
     success: th.Tensor
     episode_mask: th.Tensor
+    raw_returns: th.Tensor
     advantages: th.Tensor | None = None
     returns: th.Tensor | None = None
     baseline_explained_variance: float = float("nan")
@@ -67,6 +75,7 @@ class EpisodeBatch:
         mask = np.zeros((n_tasks, n_episodes, horizon), dtype=np.float32)
         success = np.zeros((n_tasks, n_episodes), dtype=np.float32)
         episode_mask = np.zeros((n_tasks, n_episodes), dtype=np.float32)
+        raw_returns = np.zeros((n_tasks, n_episodes), dtype=np.float32)
         for i, task_episodes in enumerate(episodes):
             for j, episode in enumerate(task_episodes):
                 length = len(episode)
@@ -76,10 +85,12 @@ class EpisodeBatch:
                 mask[i, j, :length] = 1.0
                 success[i, j] = episode.success
                 episode_mask[i, j] = 1.0
-        obs_t, actions_t, rewards_t, mask_t, success_t, episode_mask_t = (
-            th.as_tensor(array, device=device) for array in (obs, actions, rewards, mask, success, episode_mask)
+                raw_returns[i, j] = episode.rewards.sum() if episode.raw_return is None else episode.raw_return
+        arrays = (obs, actions, rewards, mask, success, episode_mask, raw_returns)
+        obs_t, actions_t, rewards_t, mask_t, success_t, episode_mask_t, raw_returns_t = (
+            th.as_tensor(array, device=device) for array in arrays
         )
-        return cls(obs_t, actions_t, rewards_t, mask_t, success_t, episode_mask_t)
+        return cls(obs_t, actions_t, rewards_t, mask_t, success_t, episode_mask_t, raw_returns_t)
 
     def select_tasks(self, indices: th.Tensor) -> EpisodeBatch:
         """The batch of the tasks at ``indices`` only (a view, advantages included)."""
@@ -94,6 +105,7 @@ class EpisodeBatch:
             self.mask[indices],
             self.success[indices],
             self.episode_mask[indices],
+            self.raw_returns[indices],
             pick(self.advantages),
             pick(self.returns),
             self.baseline_explained_variance,
@@ -116,8 +128,8 @@ class EpisodeBatch:
         return values.reshape(self.n_tasks, -1)
 
     def episode_returns(self) -> th.Tensor:
-        """Undiscounted return of every episode, ``(T, E)`` (0 for padding episodes)."""
-        return (self.rewards * self.mask).sum(-1)
+        """Undiscounted return of every episode, ``(T, E)`` (0 for padding episodes), before any reward normalization."""
+        return self.raw_returns * self.episode_mask
 
     def episodes_per_task(self) -> th.Tensor:
         """Number of real episodes of every task, ``(T,)``."""
@@ -159,7 +171,7 @@ Actor = Callable[[np.ndarray], np.ndarray]
 
 
 def collect_episodes(
-    env: TaskVecEnv,
+    env: VecEnv,
     tasks: Sequence[Any],
     n_episodes: int | None,
     make_actor: Callable[[np.ndarray], Actor],
@@ -179,7 +191,7 @@ def collect_episodes(
       kept, the unfinished tail is dropped. Short (successful) episodes count more often, as in
       MAML's evaluation.
 
-    :param env: the TaskVecEnv
+    :param env: the TaskVecEnv (or a wrapper of one, e.g. ``VecNormalize``)
     :param tasks: the tasks
     :param n_episodes: complete episodes per task (``None`` with ``batch_timesteps``)
     :param make_actor: ``make_actor(assignment)`` is called once per round, ``assignment[j]`` being the index
@@ -197,6 +209,7 @@ def collect_episodes(
         check_count("batch_timesteps", batch_timesteps)
     if len(tasks) == 0:
         raise ValueError("collect_episodes needs at least one task.")
+    task_env = get_task_vec_env(env)  # env itself, or the TaskVecEnv below a VecNormalize
     n_envs = env.num_envs
     space = env.action_space
     bounds = (space.low, space.high) if isinstance(space, spaces.Box) else None
@@ -214,9 +227,9 @@ def collect_episodes(
                 quota[envs] = -(-n_episodes // len(envs))
             else:
                 budget[envs] = -(-int(batch_timesteps) // len(envs))  # type: ignore[arg-type]
-        env.set_tasks([tasks[i] for i in assignment])
+        task_env.set_tasks([tasks[i] for i in assignment])
         obs = env.reset()
-        env.pop_episodes()
+        task_env.pop_episodes()
         act = make_actor(assignment)
         per_env: list[list[Episode]] = [[] for _ in range(n_envs)]
         step_obs: list[np.ndarray] = []
@@ -236,7 +249,7 @@ def collect_episodes(
             t += 1
             if on_step is not None and not on_step(dones, infos):
                 return None
-            for record in env.pop_episodes():  # the TaskVecEnv's records of the episodes that just ended
+            for record in task_env.pop_episodes():  # the TaskVecEnv's records of the episodes that just ended
                 j = record.env_index
                 if not finished[j]:
                     start = episode_start[j]
@@ -246,6 +259,7 @@ def collect_episodes(
                             np.stack([a[j] for a in step_actions[start:t]]),
                             np.array([r[j] for r in step_rewards[start:t]], dtype=np.float32),
                             record.success,
+                            record.episode_return,
                         )
                     )
                     finished[j] = len(per_env[j]) >= quota[j]

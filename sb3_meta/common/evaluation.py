@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+import contextlib
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from stable_baselines3.common.vec_env import VecEnv, VecNormalize, sync_envs_normalization, unwrap_vec_wrapper
 
 from sb3_meta.common.checks import check_count
-from sb3_meta.vec_env import TaskVecEnv
+from sb3_meta.vec_env import TaskVecEnv, get_task_vec_env
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -147,6 +149,9 @@ def evaluate_adaptation(
         ``test_inner_lr``: α, then α/2, as MAML's evaluation)
 
     Episodes are collected with the stochastic policy: the inner step needs sampled actions.
+    Returns are those the TaskVecEnv recorded, below any ``VecNormalize``; a ``VecNormalize``'s statistics are
+    frozen while evaluating (and copied from the model's env first when ``env`` is another one), as in SB3's
+    ``EvalCallback``.
     """
     env = env if env is not None else model.env
     if not isinstance(adapt_steps, Sequence) or isinstance(adapt_steps, str) or not adapt_steps:
@@ -168,7 +173,8 @@ def evaluate_adaptation(
         options["batch_timesteps"] = batch_timesteps
     if inner_lr is not None:
         options["inner_lr"] = inner_lr
-    sampled = model.sample_adaptation(list(tasks), steps[-1], env=env, episodes=episodes_per_task, **options)
+    with frozen_normalization(env, model.get_env() if hasattr(model, "get_env") else None):
+        sampled = model.sample_adaptation(list(tasks), steps[-1], env=env, episodes=episodes_per_task, **options)
     assert sampled is not None
     batches, _ = sampled
     returns = {k: batches[k].task_returns().cpu().numpy() for k in steps}
@@ -191,6 +197,27 @@ def evaluate_adaptation(
     )
 
 
+@contextlib.contextmanager
+def frozen_normalization(env: VecEnv, training_env: VecEnv | None = None) -> Iterator[None]:
+    """Freeze the statistics of ``env``'s ``VecNormalize`` (if any) inside the ``with`` block.
+
+    When ``training_env`` is another env with a ``VecNormalize``, its statistics are copied to ``env`` first
+    (SB3's ``sync_envs_normalization``).
+    """
+    normalization = unwrap_vec_wrapper(env, VecNormalize)
+    if normalization is None:
+        yield
+        return
+    if training_env is not None and training_env is not env and unwrap_vec_wrapper(training_env, VecNormalize) is not None:
+        sync_envs_normalization(training_env, env)
+    training = normalization.training
+    normalization.training = False
+    try:
+        yield
+    finally:
+        normalization.training = training
+
+
 def _draw_tasks(env: Any, n_tasks: int, split: str, seed: int | None) -> list[Any]:
     """``n_tasks`` tasks of ``split``; a finite split smaller than that is evaluated once per task, with a warning."""
     size = _split_size(env, split)
@@ -200,7 +227,7 @@ def _draw_tasks(env: Any, n_tasks: int, split: str, seed: int | None) -> list[An
             stacklevel=3,
         )
         n_tasks = size
-    return env.sample_tasks(n_tasks, split=split, seed=seed)
+    return get_task_vec_env(env).sample_tasks(n_tasks, split=split, seed=seed)
 
 
 def _split_size(env: Any, split: str) -> int | None:

@@ -418,7 +418,7 @@ def metaworld_evaluate(
         ``meta_batch_size / n_classes``)
     :param max_episode_steps: episode length (``None``: MetaWorld's 500)
     :param seed: seeds MetaWorld's goals (``metaworld.ML1(task_name, seed=seed)``...) and envs; sb3_meta's env of the
-        same goals is ``sb3_meta.ML1Env(task_name, env_kwargs={"seed": seed})``
+        same goals is ``sb3_meta.ML1Env(task_name, seed=seed)``
     :param deterministic: evaluate with the adapted policies' mode instead of sampling
     :param envs: a MetaWorld test vector env made beforehand (then the env arguments above are unused and it is
         not closed)

@@ -20,7 +20,7 @@ from sb3_meta.common.buffers import Episode, EpisodeBatch, collect_episodes
 from sb3_meta.common.checks import check_count, check_number, check_range, check_step_sizes
 from sb3_meta.common.save_util import AtomicSaveLoadMixin
 from sb3_meta.maml.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
-from sb3_meta.vec_env import TaskVecEnv, as_task_vec_env
+from sb3_meta.vec_env import TaskVecEnv, as_task_vec_env, get_task_vec_env
 
 __all__ = ["AdaptedPolicy", "MetaOnPolicyAlgorithm"]
 
@@ -205,7 +205,8 @@ class MetaOnPolicyAlgorithm(AtomicSaveLoadMixin, OnPolicyAlgorithm):
         self._env_time = self._collect_time = 0.0
         self._skipped_updates = 0
         if self.env is not None and sample_without_replacement:
-            self.env.sample_tasks(meta_batch_size, split="train", replace=False)  # fails early if the split is too small
+            # fails early if the split is too small
+            get_task_vec_env(self.env).sample_tasks(meta_batch_size, split="train", replace=False)
         if _init_setup_model:
             self._setup_model()
 
@@ -268,7 +269,6 @@ class MetaOnPolicyAlgorithm(AtomicSaveLoadMixin, OnPolicyAlgorithm):
             :func:`~sb3_meta.common.buffers.collect_episodes`)
         :return: the episodes as an :class:`EpisodeBatch`
         """
-        assert isinstance(env, TaskVecEnv)
         functional = self.functional
         adapted_theta, shared = functional.split(functional.parameters())
         shared = {name: value.detach() for name, value in shared.items()}
@@ -306,7 +306,12 @@ class MetaOnPolicyAlgorithm(AtomicSaveLoadMixin, OnPolicyAlgorithm):
 
         start_time = time.perf_counter()
         collected = collect_episodes(
-            env, tasks, n_episodes, make_actor, on_step if callback is not None else None, batch_timesteps=batch_timesteps
+            env,
+            tasks,
+            n_episodes,
+            make_actor,
+            on_step if callback is not None else None,
+            batch_timesteps=batch_timesteps,
         )
         if collected is None:
             return None
@@ -464,7 +469,7 @@ class MetaOnPolicyAlgorithm(AtomicSaveLoadMixin, OnPolicyAlgorithm):
 
     def _sample_train_tasks(self) -> list[Any]:
         replace = False if self.sample_without_replacement else None
-        return self.env.sample_tasks(self.meta_batch_size, split="train", replace=replace)
+        return get_task_vec_env(self.env).sample_tasks(self.meta_batch_size, split="train", replace=replace)
 
     def learn(
         self: SelfMetaOnPolicyAlgorithm,
@@ -544,7 +549,7 @@ class MetaOnPolicyAlgorithm(AtomicSaveLoadMixin, OnPolicyAlgorithm):
         """
         n_steps = check_count("n_steps", n_steps, minimum=0)
         vec_env = self.env if env is None else as_task_vec_env(env, None, None)
-        task = vec_env.get_tasks()[0] if task is None else task
+        task = get_task_vec_env(vec_env).get_tasks()[0] if task is None else task
         sampled = self.sample_adaptation(
             [task], n_steps, env=vec_env, episodes=episodes, collect_final=False, inner_lr=inner_lr
         )

@@ -57,7 +57,9 @@ class ContextReplayBuffer(ReplayBuffer):
 
     The task of each added transition is ``current_task_ids[env]`` (set by the algorithm when it hands a
     sub-env a new task). For the propensity classifier the buffer also keeps, per task, the indices of the
-    ``recent_size`` most recent transitions (indices only, not copies).
+    ``recent_size`` most recent transitions (indices only, not copies). Every ``buffer_size // 4`` additions
+    the indices of overwritten transitions are dropped, and so are the tasks left without any: the index
+    never holds more than ``1.25 * buffer_size * n_envs`` entries, however many tasks went through.
 
     :param buffer_size: max number of transitions
     :param observation_space: observation space (flat ``Box``)
@@ -95,6 +97,9 @@ class ContextReplayBuffer(ReplayBuffer):
         self.n_added = 0
         self._next_step = np.zeros(self.n_envs, dtype=np.int64)
         self._recent: dict[int, deque[int]] = {}
+        self._prune_every = max(1, self.buffer_size // 4)
+        #: how many times the per-task index was pruned (the algorithm then forgets tasks without transitions)
+        self.n_prunes = 0
 
     def start_episodes(self, indices: Any = None) -> None:
         """Declare that the next transitions of the sub-envs at ``indices`` (default all) start new episodes."""
@@ -120,6 +125,23 @@ class ContextReplayBuffer(ReplayBuffer):
             if recent is None:
                 recent = self._recent[task_id] = deque(maxlen=self.recent_size)
             recent.append(serial * self.n_envs + env_index)
+        if self.n_added % self._prune_every == 0:
+            self._prune()
+
+    def _prune(self) -> None:
+        """Drop the indices of overwritten transitions, and the tasks that have none left."""
+        oldest_live = self.n_added - self.buffer_size  # serials below this were overwritten
+        for task_id in list(self._recent):
+            recent = self._recent[task_id]
+            while recent and recent[0] // self.n_envs < oldest_live:
+                recent.popleft()
+            if not recent:
+                del self._recent[task_id]
+        self.n_prunes += 1
+
+    def live_task_ids(self) -> set[int]:
+        """The ids of the tasks that still have transitions in the per-task index."""
+        return set(self._recent)
 
     # Sampling
     def _get_samples(  # type: ignore[override]

@@ -35,7 +35,7 @@ from sb3_meta.mql.propensity import (
     propensity_weights,
     proximal_coefficient,
 )
-from sb3_meta.vec_env import TaskVecEnv, as_task_vec_env
+from sb3_meta.vec_env import TaskVecEnv, as_task_vec_env, get_task_vec_env
 
 __all__ = ["MQL", "ParameterSnapshot", "Trajectory"]
 
@@ -291,8 +291,11 @@ class MQL(AtomicSaveLoadMixin, TD3):
     def _setup_model(self) -> None:
         super()._setup_model()
         self._task_rng = getattr(self, "_task_rng", None) or np.random.default_rng(self.seed)
-        self.seen_tasks: list[Any] = getattr(self, "seen_tasks", None) or []  # task id -> task
-        self._task_index: dict[Any, int] = {_task_key(task): i for i, task in enumerate(self.seen_tasks)}
+        #: task id -> task, for the tasks that still have transitions in the replay buffer (or run in a sub-env)
+        self.seen_tasks: dict[int, Any] = dict(getattr(self, "seen_tasks", None) or {})
+        self._next_task_id: int = getattr(self, "_next_task_id", None) or max(self.seen_tasks, default=-1) + 1
+        self._task_prunes: int = getattr(self, "_task_prunes", 0)
+        self._task_index: dict[Any, int] = {_task_key(task): i for i, task in self.seen_tasks.items()}
         self._env_task_ids = np.full(self.n_envs, -1, dtype=np.int64)
         self._history = np.zeros((self.n_envs, self.history_length, self.policy.history_dim), dtype=np.float32)
         if self.is_adapted:
@@ -319,20 +322,33 @@ class MQL(AtomicSaveLoadMixin, TD3):
     def _task_id(self, task: Any) -> int:
         key = _task_key(task)
         if key not in self._task_index:
-            self._task_index[key] = len(self.seen_tasks)
-            self.seen_tasks.append(task)
+            self._task_index[key] = self._next_task_id
+            self.seen_tasks[self._next_task_id] = task
+            self._next_task_id += 1
         return self._task_index[key]
 
+    def _forget_tasks_without_transitions(self) -> None:
+        """Keep ``seen_tasks`` bounded by the replay buffer: forget tasks all of whose transitions were overwritten."""
+        buffer = self.replay_buffer
+        if buffer is None or buffer.n_prunes == self._task_prunes:
+            return
+        self._task_prunes = buffer.n_prunes
+        live = buffer.live_task_ids() | set(self._env_task_ids.tolist())
+        for task_id in [t for t in self.seen_tasks if t not in live]:
+            self._task_index.pop(_task_key(self.seen_tasks.pop(task_id)), None)
+
     def _assign_train_tasks(self, indices: Sequence[int]) -> None:
-        tasks = self.env.sample_tasks(len(indices), split="train", seed=int(self._task_rng.integers(2**31 - 1)))
+        task_env = get_task_vec_env(self.env)
+        tasks = task_env.sample_tasks(len(indices), split="train", seed=int(self._task_rng.integers(2**31 - 1)))
         for index, task in zip(indices, tasks):
-            self.env.set_tasks(task, indices=int(index))
+            task_env.set_tasks(task, indices=int(index))
             self._env_task_ids[index] = self._task_id(task)
         if self.replay_buffer is not None:
             self.replay_buffer.current_task_ids[:] = self._env_task_ids
+        self._forget_tasks_without_transitions()
 
     def _resets_sub_envs(self) -> bool:
-        return isinstance(self.env.venv, (DummyVecEnv, SubprocVecEnv))
+        return isinstance(get_task_vec_env(self.env).venv, (DummyVecEnv, SubprocVecEnv))
 
     def _start_episodes(self, indices: Sequence[int] | np.ndarray, observations: np.ndarray) -> None:
         indices = np.asarray(indices, dtype=np.int64)
@@ -411,7 +427,7 @@ class MQL(AtomicSaveLoadMixin, TD3):
         self._last_obs = np.array(self._last_obs)  # a copy we may write the fresh first observations into
         if self._resets_sub_envs():
             for index in done_envs.tolist():
-                self._last_obs[index] = self.env.venv.env_method("reset", indices=index)[0][0]  # type: ignore[index]
+                self._last_obs[index] = self.env.env_method("reset", indices=index)[0][0]  # type: ignore[index]
         self._start_episodes(done_envs, self._last_obs[done_envs])  # type: ignore[index]
 
     # TD3 updates
@@ -529,7 +545,7 @@ class MQL(AtomicSaveLoadMixin, TD3):
         while pending:
             round_tasks = pending[:n_envs]
             assignment = np.array([round_tasks[j % len(round_tasks)] for j in range(n_envs)])
-            env.set_tasks([tasks[i] for i in assignment])
+            get_task_vec_env(env).set_tasks([tasks[i] for i in assignment])
             obs = np.asarray(env.reset())
             history = self.policy.initial_history(obs)
             steps: list[list[tuple[Any, ...]]] = [[] for _ in range(n_envs)]
@@ -591,7 +607,7 @@ class MQL(AtomicSaveLoadMixin, TD3):
         """
         self._check_trained()
         vec_env = self.env if env is None else as_task_vec_env(env, None, None)
-        task = vec_env.get_tasks()[0] if task is None else task
+        task = get_task_vec_env(vec_env).get_tasks()[0] if task is None else task
         episodes = self.episodes_per_task if episodes is None else check_count("episodes", episodes)
         trajectories = self.collect_trajectories(vec_env, [task], None, episodes, deterministic)
         if vec_env is self.env and self._last_obs is not None:
@@ -638,7 +654,7 @@ class MQL(AtomicSaveLoadMixin, TD3):
         adapted.theta_meta = ParameterSnapshot(self._network_parameters())
         adapted.is_adapted = True
         adapted._task_index = dict(self._task_index)
-        adapted.seen_tasks = list(self.seen_tasks)
+        adapted.seen_tasks = dict(self.seen_tasks)
         adapted._task_rng = copy.deepcopy(self._task_rng)
         adapted._history = self._history.copy()
         adapted._env_task_ids = self._env_task_ids.copy()

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-from typing import Any
+import dataclasses
+from typing import Any, cast
 
 import gymnasium as gym
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper, VecNormalize, unwrap_vec_wrapper
 
 from sb3_meta.common.tasks import is_meta_env
 from sb3_meta.vec_env.task_vec_env import TaskVecEnv, check_meta_vec_env
@@ -33,7 +34,13 @@ class _EnvFactory:
         from sb3_meta.envs.registration import register_envs
 
         register_envs()
-        return gym.make(self.env_id, **self.env_kwargs)
+        spec = gym.spec(self.env_id)
+        kwargs = dict(self.env_kwargs)
+        if spec.max_episode_steps is None and "max_episode_steps" in kwargs:
+            # The env truncates itself (Navigation2D, MetaWorld): its constructor takes (and checks) the horizon,
+            # where gym.make would wrap a TimeLimit around the env's own one.
+            spec = dataclasses.replace(spec, kwargs={**spec.kwargs, "max_episode_steps": kwargs.pop("max_episode_steps")})
+        return gym.make(spec, **kwargs)
 
 
 def make_meta_vec_env(
@@ -52,7 +59,8 @@ def make_meta_vec_env(
     :param env_id: a registered gymnasium id of a task family, e.g. ``"sb3_meta/HalfCheetahDir-v0"``
     :param n_envs: number of sub-environments (at least 1)
     :param split: the split tasks are sampled from (``"train"`` or ``"test"``)
-    :param seed: seeds the task sampler and the sub-envs' resets
+    :param seed: seeds the task sampler and the sub-envs' resets (and MetaWorld's goals, unless ``env_kwargs``
+        has its own ``seed``)
     :param vec_env_cls: ``DummyVecEnv``, ``SubprocVecEnv``...; ``None`` picks the family's native VecEnv
         if it has one (Navigation2D), else ``DummyVecEnv``
     :param env_kwargs: keyword arguments of the env's constructor
@@ -69,6 +77,8 @@ def make_meta_vec_env(
         known = sorted(i for i in gym.registry if i.startswith("sb3_meta/"))
         raise ValueError(f"Unknown env id {env_id!r}. sb3_meta's ids: {', '.join(known)}.")
     env_kwargs = dict(env_kwargs or {})
+    if seed is not None and "seed" not in env_kwargs and _seeds_its_tasks(env_id):
+        env_kwargs["seed"] = seed  # MetaWorld draws its goals when the benchmark is built: the seed must fix them
     venv: VecEnv
     if vec_env_cls is None and env_id in NATIVE_VEC_ENVS:
         venv = _load(NATIVE_VEC_ENVS[env_id])(n_envs=n_envs, **env_kwargs)
@@ -84,6 +94,12 @@ def make_meta_vec_env(
     return env
 
 
+def _seeds_its_tasks(env_id: str) -> bool:
+    """Whether the env's constructor takes a ``seed`` that fixes its task set (MetaWorld's benchmarks)."""
+    entry_point = gym.spec(env_id).entry_point
+    return isinstance(entry_point, str) and entry_point.startswith("sb3_meta.envs.metaworld:")
+
+
 def as_task_vec_env(env: Any, n_envs: int | None, seed: int | None) -> TaskVecEnv:
     """Turn what the user passed (a TaskVecEnv, an env id, a VecEnv of MetaEnvs or a MetaEnv) into a TaskVecEnv.
 
@@ -91,6 +107,17 @@ def as_task_vec_env(env: Any, n_envs: int | None, seed: int | None) -> TaskVecEn
     """
     if isinstance(env, TaskVecEnv):
         return env
+    if isinstance(env, VecEnvWrapper):
+        if unwrap_vec_wrapper(env, TaskVecEnv) is not None:
+            # e.g. VecNormalize(TaskVecEnv(...)), SB3's order: the monitor below the normalization. The wrappers
+            # forward sample_tasks, set_tasks and pop_episodes to the TaskVecEnv.
+            return cast(TaskVecEnv, env)
+        if unwrap_vec_wrapper(env, VecNormalize) is not None:
+            raise ValueError(
+                "VecNormalize must wrap a TaskVecEnv, as SB3 puts its monitor below the normalization: "
+                "VecNormalize(sb3_meta.Navigation2DEnv(n_envs=...)) or VecNormalize(TaskVecEnv(venv)). Below it, "
+                "the task bookkeeping and the episode returns would see normalized rewards."
+            )
     if isinstance(env, str):
         return make_meta_vec_env(env, n_envs=n_envs or 1, seed=seed)
     if isinstance(env, VecEnv):

@@ -7,16 +7,16 @@ import time
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
-from stable_baselines3.common.vec_env import VecEnv, VecMonitor
+from stable_baselines3.common.vec_env import VecEnv, VecMonitor, unwrap_vec_wrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
 from sb3_meta.common.checks import check_count
 from sb3_meta.common.tasks import check_split
 
-__all__ = ["EpisodeRecord", "TaskVecEnv", "check_meta_vec_env"]
+__all__ = ["EpisodeRecord", "TaskVecEnv", "check_meta_vec_env", "get_task_vec_env"]
 
 _TASK_METHODS = ("sample_tasks", "set_task", "get_task")
 
@@ -56,6 +56,20 @@ def check_meta_vec_env(venv: VecEnv) -> None:
         )
 
 
+def get_task_vec_env(env: VecEnv) -> TaskVecEnv:
+    """The :class:`TaskVecEnv` of ``env``: ``env`` itself, or the one below its wrappers (``VecNormalize(TaskVecEnv(...))``).
+
+    Tasks are set and episodes recorded there; observations and rewards still go through ``env``.
+    """
+    found = unwrap_vec_wrapper(env, TaskVecEnv)
+    if found is None:
+        raise TypeError(
+            f"{type(env).__name__} holds no TaskVecEnv: sb3_meta needs a task distribution, e.g. sb3_meta.Navigation2DEnv() "
+            "or TaskVecEnv(venv) (wrap VecNormalize around it, not below it)."
+        )
+    return cast(TaskVecEnv, found)
+
+
 class TaskVecEnv(VecMonitor):
     """A VecEnv wrapper that assigns tasks to sub-environments and records which episodes ran on which task.
 
@@ -91,7 +105,7 @@ class TaskVecEnv(VecMonitor):
         filename: str | None = None,
         info_keywords: tuple[str, ...] = (),
         check_finite: bool = True,
-        max_episode_records: int = 100_000,
+        max_episode_records: int = 10_000,
     ) -> None:
         check_meta_vec_env(venv)
         super().__init__(venv, filename=filename, info_keywords=info_keywords)
