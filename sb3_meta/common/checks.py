@@ -18,6 +18,7 @@ __all__ = [
     "check_count",
     "check_number",
     "check_range",
+    "check_spaces_match",
     "check_step_sizes",
     "finite_update",
 ]
@@ -95,3 +96,14 @@ def finite_update(loss: th.Tensor, parameters: Iterable[th.Tensor], update: str)
         for p in parameters:
             p.grad = None
     return finite
+
+
+def check_spaces_match(env: Any, model: Any) -> None:
+    """Raise a ``ValueError`` if ``env``'s observation or action space is not the one ``model`` was built for."""
+    for name in ("observation_space", "action_space"):
+        theirs, ours = getattr(env, name), getattr(model, name)
+        if theirs != ours:
+            raise ValueError(
+                f"The env's {name} {theirs} differs from the model's {ours}: evaluate and adapt on the task family the "
+                f"{type(model).__name__} was trained on."
+            )

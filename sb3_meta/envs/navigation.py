@@ -39,6 +39,13 @@ def _sample_goal(rng: np.random.Generator) -> GoalTask:
     return GoalTask(tuple(rng.uniform(-0.5, 0.5, size=2)))
 
 
+def _check_goal(task: GoalTask) -> np.ndarray:
+    goal = np.asarray(task.goal, dtype=np.float64)
+    if goal.shape != (2,):
+        raise ValueError(f"{task!r} is not a 2D navigation goal: it needs 2 coordinates (x, y), got {goal.size}.")
+    return goal
+
+
 def navigation_task_distribution() -> ContinuousTaskDistribution:
     """Goals uniform in ``[-0.5, 0.5]^2``."""
     return ContinuousTaskDistribution(_sample_goal, GoalTask)
@@ -100,7 +107,7 @@ class Navigation2D(MetaEnvMixin, gym.Env):
         self._init_task()
 
     def _apply_task(self, task: GoalTask) -> None:
-        self._goal = np.asarray(task.goal, dtype=np.float64)
+        self._goal = _check_goal(task)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
@@ -166,8 +173,8 @@ class Navigation2DVecEnv(VecEnv):
 
     def set_task(self, task: GoalTask, index: int) -> None:
         self.task_distribution.check_task(task)
+        self._goals[index] = _check_goal(task)
         self._tasks[index] = task
-        self._goals[index] = task.goal
 
     def get_task(self, index: int) -> GoalTask:
         return self._tasks[index]

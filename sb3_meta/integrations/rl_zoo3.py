@@ -48,6 +48,7 @@ import difflib
 import importlib
 import inspect
 import os
+import pickle
 import sys
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
@@ -78,6 +79,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize, 
 from torch import nn
 
 from sb3_meta.common.callbacks import MetaEvalCallback
+from sb3_meta.common.io import atomic_open
 from sb3_meta.common.tasks import is_meta_env
 from sb3_meta.envs.registration import register_envs
 from sb3_meta.maml import MetaPPO, MetaTRPO
@@ -260,7 +262,10 @@ def _load_config_file(config: str | Path) -> dict[str, Any]:
         if not os.path.isfile(config):
             raise ZooUsageError(f"hyperparameter file {config} does not exist.")
         with open(config) as file:
-            data = yaml.safe_load(file)
+            try:
+                data = yaml.safe_load(file)
+            except yaml.YAMLError as error:
+                raise ZooUsageError(f"{config} is not valid YAML: {' '.join(str(error).split())}") from error
     elif config.endswith(".py"):
         if not os.path.isfile(config):
             raise ZooUsageError(f"hyperparameter file {config} does not exist.")
@@ -390,8 +395,11 @@ def make_zoo_meta_env(
     vec_env_wrapper: Callable[[VecEnv], VecEnv] | None = None,
     normalize: Callable[[VecEnv], VecEnv] | None = None,
     monitor_filename: str | None = None,
-) -> TaskVecEnv:
-    """The env an sb3_meta algorithm trains on under the zoo: sub-envs -> wrappers -> VecNormalize -> TaskVecEnv.
+) -> VecEnv:
+    """The env an sb3_meta algorithm trains on under the zoo: sub-envs -> wrappers -> TaskVecEnv -> VecNormalize.
+
+    SB3's order: the monitor (here the TaskVecEnv, which records episodes per task) sits below the
+    normalization, so that returns and task tags are those of the sub-envs.
 
     :param env_id: a registered task-family id
     :param n_envs: sub-environments
@@ -425,12 +433,16 @@ def make_zoo_meta_env(
         venv.seed(seed)
     if vec_env_wrapper is not None:
         venv = vec_env_wrapper(venv)
-    if normalize is not None:
-        venv = normalize(venv)
     env = TaskVecEnv(venv, split=split, seed=seed, filename=monitor_filename)
     env.set_tasks(env.sample_tasks(n_envs))
     env.reset()
-    return env
+    return env if normalize is None else normalize(env)
+
+
+def save_vec_normalize(vec_normalize: VecNormalize, path: str) -> None:
+    """``VecNormalize.save`` (a pickle ``VecNormalize.load`` reads), written atomically."""
+    with atomic_open(path) as file:
+        pickle.dump(vec_normalize, file)
 
 
 # Callbacks
@@ -506,8 +518,7 @@ class MetaZooEvalCallback(MetaEvalCallback):
         self._evaluated_at = self.num_timesteps
         vec_normalize = self.model.get_vec_normalize_env()
         if self.best_return > best and vec_normalize is not None and self.vec_normalize_path is not None:
-            os.makedirs(self.vec_normalize_path, exist_ok=True)
-            vec_normalize.save(os.path.join(self.vec_normalize_path, "vecnormalize.pkl"))
+            save_vec_normalize(vec_normalize, os.path.join(self.vec_normalize_path, "vecnormalize.pkl"))
         return result
 
 
@@ -583,6 +594,15 @@ class MetaExperimentManager(ExperimentManager):
             monitor_filename=log_dir,
         )
 
+    def setup_experiment(self) -> Any:
+        """The zoo's set-up; a hyperparameter or env argument the constructors reject becomes a :class:`ZooUsageError`."""
+        try:
+            return super().setup_experiment()
+        except (ValueError, TypeError, KeyError) as error:
+            if isinstance(error, ZooUsageError):
+                raise
+            raise _constructor_error(error, f"{self.algo} on {self.env_name.gym_id} could not be set up") from error
+
     def _load_pretrained_agent(self, hyperparams: dict[str, Any], env: VecEnv) -> BaseAlgorithm:
         # SB3's load sets every keyword as an attribute: `adapt` would shadow the model's adapt() method.
         adapt = hyperparams.pop("adapt", None) if self.is_meta else None
@@ -593,6 +613,18 @@ class MetaExperimentManager(ExperimentManager):
                 "a model keeps what it adapts when training continues."
             )
         return model
+
+    def save_trained_model(self, model: BaseAlgorithm) -> None:
+        """The zoo's save (the model and replay buffer are saved atomically by sb3_meta), with the ``VecNormalize``
+        statistics written atomically too."""
+        normalize, self.normalize = self.normalize, False
+        try:
+            super().save_trained_model(model)
+        finally:
+            self.normalize = normalize
+        vec_normalize = model.get_vec_normalize_env()
+        if normalize and vec_normalize is not None:
+            save_vec_normalize(vec_normalize, os.path.join(self.params_path, "vecnormalize.pkl"))
 
     @property
     def n_meta_eval_envs(self) -> int:
@@ -713,6 +745,8 @@ def train(argv: Sequence[str]) -> None:
     """
     argv = list(argv)
     args = _train_arguments(argv)
+    if args.n_timesteps == 0 or args.n_timesteps < -1:
+        raise ZooUsageError(f"-n/--n-timesteps must be a positive number of env steps, got {args.n_timesteps}.")
     if args.help:
         register_algorithms()
         with _zoo_running(["--help"]):
@@ -742,6 +776,10 @@ def train(argv: Sequence[str]) -> None:
         raise ZooUsageError(f"--trained-agent {args.trained_agent} is not a saved model (.zip file).")
     with _zoo_running(argv):
         rl_zoo3.train.train()
+
+
+def _constructor_error(error: Exception, what: str) -> ZooUsageError:
+    return ZooUsageError(f"{what}: {type(error).__name__}: {error}")
 
 
 # Reading a run back
@@ -829,7 +867,7 @@ class ZooRun:
             raise ZooUsageError(f"{path} does not exist; saved models in {self.folder}: {found}.")
         return path
 
-    def make_env(self, n_envs: int | None = None, split: str = "test", seed: int | None = None) -> TaskVecEnv:
+    def make_env(self, n_envs: int | None = None, split: str = "test", seed: int | None = None) -> VecEnv:
         """The training env's construction again (wrappers, saved ``VecNormalize`` statistics) on ``split``."""
         hyperparams = dict(self.hyperparams)
         env_wrapper = rl_zoo3.utils.get_wrapper_class(hyperparams)

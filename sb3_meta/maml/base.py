@@ -17,7 +17,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_meta.common.adaptation import InnerStepSizes, PolicyFunctional, adapted_parameter_names, sgd_step, stack_parameters
 from sb3_meta.common.buffers import Episode, EpisodeBatch, collect_episodes
-from sb3_meta.common.checks import check_count, check_number, check_range, check_step_sizes
+from sb3_meta.common.checks import check_count, check_number, check_range, check_spaces_match, check_step_sizes
 from sb3_meta.common.save_util import AtomicSaveLoadMixin
 from sb3_meta.maml.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
 from sb3_meta.vec_env import TaskVecEnv, as_task_vec_env, get_task_vec_env
@@ -441,6 +441,8 @@ class MetaOnPolicyAlgorithm(AtomicSaveLoadMixin, OnPolicyAlgorithm):
         if len(tasks) == 0:
             raise ValueError("sample_adaptation needs at least one task, got none.")
         env = env or self.env
+        if env is not self.env:
+            check_spaces_match(env, self)
         if batch_timesteps is not None:
             batch_timesteps = check_count("batch_timesteps", batch_timesteps)
             episodes = None

@@ -21,6 +21,7 @@ from typing import Any, ClassVar
 import torch as th
 from torch import nn
 
+from sb3_meta.common.checks import check_count
 from sb3_meta.common.io import atomic_open
 
 __all__ = ["ACTIVATIONS", "LearnedLoss", "PolicyLoss", "RegressionLoss"]
@@ -60,9 +61,7 @@ class LearnedLoss(nn.Module):
         _check_dim("prediction_dim", prediction_dim, minimum=1)
         _check_dim("target_dim", target_dim, minimum=0)
         _check_dim("extra_dim", extra_dim, minimum=0)
-        hidden_sizes = [int(size) for size in hidden_sizes]
-        if any(size < 1 for size in hidden_sizes):
-            raise ValueError(f"hidden_sizes must hold positive layer widths, got {hidden_sizes}.")
+        hidden_sizes = _check_hidden_sizes(hidden_sizes)
         if activation not in ACTIVATIONS:
             raise ValueError(f"Unknown activation {activation!r}: accepted values are {', '.join(ACTIVATIONS)}.")
         self.prediction_dim, self.target_dim, self.extra_dim = int(prediction_dim), int(target_dim), int(extra_dim)
@@ -311,6 +310,12 @@ class PolicyLoss(LearnedLoss):
                 raise ValueError("This loss was built with use_returns=True: pass the rewards-to-go.")
             extras.append(returns.to(mean.dtype).unsqueeze(-1))
         return self(prediction, extra=th.cat(extras, dim=-1), weights=mask)
+
+
+def _check_hidden_sizes(hidden_sizes: Sequence[int]) -> list[int]:
+    if isinstance(hidden_sizes, (str, bytes)) or not isinstance(hidden_sizes, Sequence):
+        raise ValueError(f"hidden_sizes must be a sequence of positive layer widths such as (50, 50), got {hidden_sizes!r}.")
+    return [check_count(f"hidden_sizes[{i}]", size) for i, size in enumerate(hidden_sizes)]
 
 
 def _check_dim(name: str, value: int, minimum: int) -> None:

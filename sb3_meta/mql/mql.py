@@ -24,7 +24,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from sb3_meta.common.buffers import Episode, EpisodeBatch
-from sb3_meta.common.checks import check_count, check_number, check_range, finite_update
+from sb3_meta.common.checks import check_count, check_number, check_range, check_spaces_match, finite_update
 from sb3_meta.common.save_util import AtomicSaveLoadMixin
 from sb3_meta.mql.buffers import ContextReplayBuffer, ContextReplayBufferSamples
 from sb3_meta.mql.policies import ContextActor, ContextCritic, MlpPolicy, MQLPolicy, fused_contexts
@@ -607,6 +607,7 @@ class MQL(AtomicSaveLoadMixin, TD3):
         """
         self._check_trained()
         vec_env = self.env if env is None else as_task_vec_env(env, None, None)
+        check_spaces_match(vec_env, self)
         task = get_task_vec_env(vec_env).get_tasks()[0] if task is None else task
         episodes = self.episodes_per_task if episodes is None else check_count("episodes", episodes)
         trajectories = self.collect_trajectories(vec_env, [task], None, episodes, deterministic)
@@ -758,6 +759,7 @@ class MQL(AtomicSaveLoadMixin, TD3):
         :return: ``batches[k]`` (an :class:`EpisodeBatch` per round) and ``chain[k-1]`` (the adapted models)
         """
         vec_env = self.env if env is None else as_task_vec_env(env, None, None)
+        check_spaces_match(vec_env, self)
         if inner_lr is not None:
             raise ValueError("inner_lr does not apply to MQL, which adapts by propensity-weighted TD3 steps.")
         if batch_timesteps is not None:
