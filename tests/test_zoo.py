@@ -276,3 +276,27 @@ def test_evaluate_runs_metaworlds_own_protocol_too(tmp_path, capsys):
     assert "MetaWorld's metalearning_evaluation (ML1 reach-v3" in capsys.readouterr().out
     numbers = json.loads(summary.read_text())["metaworld"]
     assert set(numbers["success_rate_per_task"]) == {"reach-v3"} and 0.0 <= numbers["mean_success_rate"] <= 1.0
+
+
+@pytest.mark.parametrize(
+    ("params", "message"),
+    [
+        (["meta_batch_size:-2"], "meta_batch_size must be a positive integer, got -2"),
+        (["inner_lr:'fast'"], "inner_lr must be a finite number > 0, got 'fast'"),
+        (["policy:'FooPolicy'"], "Policy FooPolicy unknown"),
+        (["env_kwargs:dict(rewad='distance')"], "unexpected keyword argument 'rewad'"),
+    ],
+)
+def test_values_the_constructors_reject_get_one_line_and_exit_status_2(params, message, tmp_path, capsys):
+    argv = ["train", "--algo", "meta_trpo", "--env", NAVIGATION, "-n", "100", "-f", str(tmp_path), "-params", *params]
+    assert main(argv) == 2
+    assert message in single_error_line(capsys)
+
+
+def test_yaml_syntax_errors_and_bad_budgets_get_one_line(tmp_path, capsys):
+    config = tmp_path / "broken.yml"
+    config.write_text(f"{NAVIGATION}:\n  n_timesteps: 100\n  policy: [unclosed\n")
+    assert main(["train", "--algo", "meta_trpo", "--env", NAVIGATION, "-conf", str(config)]) == 2
+    assert "is not valid YAML" in single_error_line(capsys)
+    assert main(["train", "--algo", "meta_trpo", "--env", NAVIGATION, "-n", "-5"]) == 2
+    assert "-n/--n-timesteps must be a positive number" in single_error_line(capsys)

@@ -106,8 +106,7 @@ class AtomicSaveLoadMixin:
             raise ValueError(f"{path!s} is not a readable {cls.__name__} model: {error}") from error
         if not isinstance(model, cls):
             raise ValueError(f"{path!s} holds a {type(model).__name__}, not a {cls.__name__}.")
-        if model._get_torch_save_params()[1]:  # type: ignore[attr-defined]
-            _require_entry(path, "pytorch_variables.pth", cls.__name__)
+        _require_entry(path, "pytorch_variables.pth", cls.__name__)  # SB3 always writes it
         return model
 
 
