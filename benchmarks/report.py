@@ -1,0 +1,251 @@
+"""Tables and curves of docs/results.md, generated from the run files under benchmarks/results/ (never typed).
+
+    python benchmarks/report.py navigation          # rewrite the Table 4 section of docs/results.md and its PNGs
+
+Each run folder holds ``run.json`` (settings, budget, machine, date, wall time), ``progress.csv`` (SB3's logger,
+one row per meta-iteration) and ``eval.json`` (meta-test results) — written by ``benchmarks/navigation_table4.py``.
+The section of docs/results.md between ``<!-- navigation-table4:begin -->`` and ``<!-- navigation-table4:end -->``
+is replaced; the rest of the file is left alone.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import pathlib
+import re
+import sys
+from collections import defaultdict
+from typing import Any
+
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parent
+sys.path.insert(0, str(ROOT))
+from navigation_table4 import ADAPT_STEPS, PAPER, RESULTS, TEST_GOALS  # noqa: E402
+
+from sb3_meta.common.io import atomic_write_text, save_figure  # noqa: E402
+
+DOCS = ROOT.parent / "docs"
+LABELS = {
+    "meta_trpo": "MetaTRPO (MAML)",
+    "anil_trpo": 'MetaTRPO, `adapt="head"` (ANIL)',
+    "meta_ppo": "MetaPPO (MAML, ProMP-like)",
+}
+BEGIN, END = "<!-- navigation-table4:begin -->", "<!-- navigation-table4:end -->"
+
+
+def load_runs() -> list[dict[str, Any]]:
+    """Every finished run with its curve and (if evaluated) its meta-test results."""
+    runs = []
+    for folder in sorted(RESULTS.iterdir()):
+        run_file = folder / "run.json"
+        if not run_file.exists():
+            continue
+        run = json.loads(run_file.read_text())
+        if run.get("status") != "done":
+            continue
+        with open(folder / "progress.csv", newline="") as file:
+            rows = list(csv.DictReader(file))
+        run["name"] = folder.name
+        run["exact"] = "_exact_" in folder.name
+        run["curve"] = {
+            key: np.array([float(r[key]) for r in rows])
+            for key in ("meta/pre_adaptation_return", "meta/post_adaptation_return", "time/iteration_s")
+        }
+        eval_file = folder / "eval.json"
+        run["eval"] = json.loads(eval_file.read_text()) if eval_file.exists() else None
+        runs.append(run)
+    return runs
+
+
+def _row(protocol: dict[str, Any], key: str) -> list[float]:
+    by_steps = {row["steps"]: row for row in protocol["summary"]}
+    return [by_steps[k][key] for k in ADAPT_STEPS]
+
+
+def _mean_std(values: list[list[float]]) -> list[str]:
+    array = np.array(values)
+    if len(array) == 1:
+        return [f"{v:.2f}" for v in array[0]]
+    return [f"{m:.2f} ± {s:.2f}" for m, s in zip(array.mean(0), array.std(0))]
+
+
+def smooth(values: np.ndarray, window: int = 10) -> np.ndarray:
+    """Trailing moving average (the first points average what there is)."""
+    cumulative = np.cumsum(np.insert(values, 0, 0.0))
+    counts = np.minimum(np.arange(1, len(values) + 1), window)
+    return (cumulative[1:] - cumulative[np.arange(len(values)) + 1 - counts]) / counts
+
+
+def plot_curves(groups: dict[str, list[dict[str, Any]]], path: pathlib.Path) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, ax = plt.subplots(figsize=(7.5, 4.2))
+    for algo, runs in groups.items():
+        length = min(len(r["curve"]["meta/post_adaptation_return"]) for r in runs)
+        x = np.arange(1, length + 1)
+        color = None
+        for key, style in (("meta/post_adaptation_return", "-"), ("meta/pre_adaptation_return", ":")):
+            values = np.stack([smooth(r["curve"][key][:length]) for r in runs])
+            mean, std = values.mean(0), values.std(0)
+            label = f"{LABELS[algo].replace('`', '')}, {'after 1 step' if 'post' in key else 'before adaptation'} ({len(runs)} seeds)"
+            (line,) = ax.plot(x, mean, style, color=color, label=label, linewidth=1.4)
+            color = line.get_color()
+            ax.fill_between(x, mean - std, mean + std, color=color, alpha=0.18)
+    ax.axhline(PAPER[1], color="black", linewidth=0.8, linestyle="--", label="MAML paper, after 1 step (-11.68)")
+    ax.set_xlabel("meta-iteration (80,000 env steps each)")
+    ax.set_ylabel("training-batch return (10-iteration average)")
+    ax.set_title("2D navigation: meta-training curves, mean ± std over seeds", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="lower right")
+    figure.tight_layout()
+    save_figure(figure, path, dpi=110)
+    plt.close(figure)
+    return str(path.relative_to(ROOT.parent))
+
+
+def plot_exact_vs_subsampled(exact: dict[str, Any], subsampled: dict[str, Any], path: pathlib.Path) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, (left, right) = plt.subplots(1, 2, figsize=(9.5, 3.6))
+    length = len(exact["curve"]["meta/post_adaptation_return"])
+    x = np.arange(1, length + 1)
+    for run, label in ((exact, "exact HVPs"), (subsampled, "hvp_subsample=0.25")):
+        left.plot(x, smooth(run["curve"]["meta/post_adaptation_return"][:length]), label=label)
+        right.plot(x, run["curve"]["time/iteration_s"][:length], label=label, linewidth=0.8)
+    left.set_title("return after 1 step (10-iteration average)", fontsize=9)
+    right.set_title("seconds per meta-iteration (machine shared by 2 runs)", fontsize=9)
+    for ax in (left, right):
+        ax.set_xlabel("meta-iteration")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    figure.suptitle(f"MetaTRPO on 2D navigation, seed {exact['seed']}: exact vs sub-sampled Hessian-vector products")
+    figure.tight_layout()
+    save_figure(figure, path, dpi=110)
+    plt.close(figure)
+    return str(path.relative_to(ROOT.parent))
+
+
+def navigation_section(runs: list[dict[str, Any]]) -> str:
+    main_runs = [r for r in runs if not r["exact"]]
+    groups: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for run in main_runs:
+        groups[run["algo"]].append(run)
+    groups = {algo: groups[algo] for algo in LABELS if algo in groups}
+    evaluated = [r for r in main_runs if r["eval"]]
+    dates = sorted({r["started"][:10] for r in runs} | {r["eval"]["date"] for r in evaluated})
+    lines = [
+        "### 2D navigation at the MAML paper's setting (Finn et al. 2017, Table 4)",
+        "",
+        "Generated by `python benchmarks/report.py navigation` from `benchmarks/results/navigation/` (do not edit by hand).",
+        "",
+        "```bash",
+        "python benchmarks/navigation_table4.py train --algo meta_trpo --seed 0 --iterations 500 --hvp-subsample 0.25",
+        "python benchmarks/navigation_table4.py train --algo anil_trpo --seed 0 --iterations 500 --hvp-subsample 0.25",
+        "python benchmarks/navigation_table4.py train --algo meta_ppo --seed 0 --iterations 500",
+        "python benchmarks/navigation_table4.py train --algo meta_trpo --seed 0 --iterations 250 --hvp-subsample 1 --exact-tag",
+        "python benchmarks/navigation_table4.py evaluate && python benchmarks/report.py navigation",
+        "```",
+        "",
+        "2x100 ReLU policy, actions in [-1, 1] scaled by 0.1 (MAML's code), 20 tasks x 20 episodes per meta-iteration "
+        "(400 native sub-envs), H=100, inner step 0.1, one inner step in training, KL bound 0.01 (MetaTRPO: CG 10 "
+        "iterations, damping 1e-5, HVPs on a quarter of the tasks), MetaPPO: Adam 3e-4, 5 epochs, clip 0.2. "
+        f"Meta-test on the same {TEST_GOALS} held-out goals for every model, step sizes 0.1 then 0.05 (MAML's evaluation), "
+        "two protocols:",
+        "",
+        "- **paper**: MAML's Table 4 protocol — per goal and step, a batch of 4,000 timesteps over 40 sub-envs "
+        "(stochastic actions); the return is the mean over the paths that ended in it;",
+        "- **episodes**: sb3_meta's default — 20 complete episodes per goal and step.",
+        "",
+        f"Machine: {runs[0]['machine']}, one torch thread per run, two runs side by side. Dates: {', '.join(dates)}.",
+        "",
+        "| algorithm | seeds | iterations | env steps per run | wall time per run | protocol | return after 0 steps | "
+        "after 1 | after 2 | after 3 | success after 2 |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for algo, group in groups.items():
+        done = [r for r in group if r["eval"]]
+        if not done:
+            continue
+        seeds = ", ".join(str(r["seed"]) for r in done)
+        steps = f"{np.mean([r['env_steps'] for r in done]) / 1e6:.1f}M"
+        wall = f"{np.mean([r['train_time_s'] for r in done]) / 60:.0f} min"
+        for protocol in ("paper", "episodes"):
+            returns = _mean_std([_row(r["eval"][protocol], "return_mean") for r in done])
+            success = _mean_std([[_row(r["eval"][protocol], "success_mean")[2]] for r in done])[0]
+            lines.append(
+                f"| {LABELS[algo]} | {seeds} | {done[0]['iterations']} | {steps} | {wall} | {protocol} | "
+                + " | ".join(returns)
+                + f" | {success} |"
+            )
+    lines.append(
+        f"| MAML paper, Table 4 | - | up to 500 | - | - | paper | {' | '.join(f'{PAPER[k]:.2f}' for k in ADAPT_STEPS)} | - |"
+    )
+    lines += [
+        "",
+        '"±" is the standard deviation over seeds (of the mean over goals). Per run:',
+        "",
+        "| run | protocol | after 0 | after 1 | after 2 | after 3 | model |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for run in evaluated + [r for r in runs if r["exact"] and r["eval"]]:
+        for protocol in ("paper", "episodes"):
+            values = " | ".join(f"{v:.2f}" for v in _row(run["eval"][protocol], "return_mean"))
+            lines.append(f"| {run['name']} ({run['iterations']} it.) | {protocol} | {values} | `{run['model']}` |")
+    if groups:
+        lines += [
+            "",
+            f"![2D navigation curves]({pathlib.Path(plot_curves(groups, DOCS / 'img' / 'navigation_curves.png')).relative_to('docs')})",
+        ]
+    exact = next((r for r in runs if r["exact"]), None)
+    subsampled = next((r for r in main_runs if exact and r["algo"] == exact["algo"] and r["seed"] == exact["seed"]), None)
+    if exact and subsampled:
+        n = len(exact["curve"]["meta/post_adaptation_return"])
+        last = slice(n - 50, n)
+        exact_post = exact["curve"]["meta/post_adaptation_return"][last].mean()
+        sub_post = subsampled["curve"]["meta/post_adaptation_return"][last].mean()
+        exact_time = np.median(exact["curve"]["time/iteration_s"])
+        sub_time = np.median(subsampled["curve"]["time/iteration_s"][:n])
+        image = plot_exact_vs_subsampled(exact, subsampled, DOCS / "img" / "navigation_exact_vs_subsampled_hvp.png")
+        lines += [
+            "",
+            f"**Exact vs sub-sampled HVPs** (MetaTRPO, seed {exact['seed']}, first {n} iterations of each run): training-batch "
+            f"return after 1 step over iterations {n - 49}-{n}: exact {exact_post:.2f}, `hvp_subsample=0.25` {sub_post:.2f}; "
+            f"median time per iteration {exact_time:.1f} s vs {sub_time:.1f} s ({exact_time / sub_time:.1f}x).",
+            "",
+            f"![exact vs sub-sampled HVPs]({pathlib.Path(image).relative_to('docs')})",
+        ]
+    return "\n".join(lines)
+
+
+def replace_section(text: str, section: str) -> str:
+    block = f"{BEGIN}\n{section}\n{END}"
+    if BEGIN in text and END in text:
+        return re.sub(re.escape(BEGIN) + ".*?" + re.escape(END), lambda _: block, text, flags=re.S)
+    raise ValueError(f"docs/results.md has no {BEGIN} ... {END} markers to replace.")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("benchmark", choices=["navigation"])
+    parser.add_argument("--print", action="store_true", help="print the section instead of writing docs/results.md")
+    args = parser.parse_args()
+    section = navigation_section(load_runs())
+    if args.print:
+        print(section)
+        return
+    results = DOCS / "results.md"
+    atomic_write_text(results, replace_section(results.read_text(), section))
+    print(f"{results}: navigation section rewritten")
+
+
+if __name__ == "__main__":
+    main()
