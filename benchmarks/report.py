@@ -93,7 +93,8 @@ def plot_curves(groups: dict[str, list[dict[str, Any]]], path: pathlib.Path) -> 
         for key, style in (("meta/post_adaptation_return", "-"), ("meta/pre_adaptation_return", ":")):
             values = np.stack([smooth(r["curve"][key][:length]) for r in runs])
             mean, std = values.mean(0), values.std(0)
-            label = f"{LABELS[algo].replace('`', '')}, {'after 1 step' if 'post' in key else 'before adaptation'} ({len(runs)} seeds)"
+            stage = "after 1 step" if "post" in key else "before adaptation"
+            label = f"{LABELS[algo].replace('`', '')}, {stage} ({len(runs)} seeds)"
             (line,) = ax.plot(x, mean, style, color=color, label=label, linewidth=1.4)
             color = line.get_color()
             ax.fill_between(x, mean - std, mean + std, color=color, alpha=0.18)
@@ -151,7 +152,8 @@ def navigation_section(runs: list[dict[str, Any]]) -> str:
         "python benchmarks/navigation_table4.py train --algo meta_trpo --seed 0 --iterations 500 --hvp-subsample 0.25",
         "python benchmarks/navigation_table4.py train --algo anil_trpo --seed 0 --iterations 500 --hvp-subsample 0.25",
         "python benchmarks/navigation_table4.py train --algo meta_ppo --seed 0 --iterations 500",
-        "python benchmarks/navigation_table4.py train --algo meta_trpo --seed 0 --iterations 250 --hvp-subsample 1 --exact-tag",
+        "python benchmarks/navigation_table4.py train --algo meta_trpo --seed 0 --iterations 250 \\\n"
+        "    --hvp-subsample 1 --exact-tag",
         "python benchmarks/navigation_table4.py evaluate && python benchmarks/report.py navigation",
         "```",
         "",
@@ -201,10 +203,8 @@ def navigation_section(runs: list[dict[str, Any]]) -> str:
             values = " | ".join(f"{v:.2f}" for v in _row(run["eval"][protocol], "return_mean"))
             lines.append(f"| {run['name']} ({run['iterations']} it.) | {protocol} | {values} | `{run['model']}` |")
     if groups:
-        lines += [
-            "",
-            f"![2D navigation curves]({pathlib.Path(plot_curves(groups, DOCS / 'img' / 'navigation_curves.png')).relative_to('docs')})",
-        ]
+        image = pathlib.Path(plot_curves(groups, DOCS / "img" / "navigation_curves.png")).relative_to("docs")
+        lines += ["", f"![2D navigation curves]({image})"]
     exact = next((r for r in runs if r["exact"]), None)
     subsampled = next((r for r in main_runs if exact and r["algo"] == exact["algo"] and r["seed"] == exact["seed"]), None)
     if exact and subsampled:
@@ -217,8 +217,9 @@ def navigation_section(runs: list[dict[str, Any]]) -> str:
         image = plot_exact_vs_subsampled(exact, subsampled, DOCS / "img" / "navigation_exact_vs_subsampled_hvp.png")
         lines += [
             "",
-            f"**Exact vs sub-sampled HVPs** (MetaTRPO, seed {exact['seed']}, first {n} iterations of each run): training-batch "
-            f"return after 1 step over iterations {n - 49}-{n}: exact {exact_post:.2f}, `hvp_subsample=0.25` {sub_post:.2f}; "
+            f"**Exact vs sub-sampled HVPs** (MetaTRPO, seed {exact['seed']}, first {n} iterations of each run): "
+            f"training-batch return after 1 step over iterations {n - 49}-{n}: exact {exact_post:.2f}, "
+            f"`hvp_subsample=0.25` {sub_post:.2f}; "
             f"median time per iteration {exact_time:.1f} s vs {sub_time:.1f} s ({exact_time / sub_time:.1f}x).",
             "",
             f"![exact vs sub-sampled HVPs]({pathlib.Path(image).relative_to('docs')})",
