@@ -1,17 +1,14 @@
 """Reproduction runs of MetaTRPO, MetaPPO and ANIL against published numbers, on a CPU budget you choose.
 
-Presets (``--env``):
+Presets (``--env``); 2D navigation (MAML's Table 4) has its own script, ``benchmarks/navigation_table4.py``:
 
-- ``navigation``: the MAML paper's 2D navigation setting (Finn et al. 2017, Sec. 5.2, Table 4): 2x100 ReLU,
-  20 tasks x 20 episodes, H=100, inner step 0.1, KL 0.01; 40 held-out goals after 0/1/2/3 steps
-  (paper: -40.41 / -11.68 / -3.33 / -3.23, after up to 500 meta-iterations).
 - ``cheetah_dir``: HalfCheetahDir, H=200, 2x100 ReLU, inner step 0.1, on a reduced batch of 10 tasks x 10 episodes
   (the paper uses 40 x 20); return after 1 step on both directions (MAML paper Table 5: 293; ANIL paper: MAML 170,
   ANIL 363).
 - ``ml1_reach``, ``ml1_push``: MetaWorld ML1 (v3), 10 tasks x 5 episodes of 500 steps; success rate before/after
   one step on 10 test goals, and MetaWorld's own ``metalearning_evaluation`` through sb3_meta's adapter.
 
-    python benchmarks/maml_reproduce.py --env navigation --algo meta_trpo anil_trpo meta_ppo --iterations 100 --markdown
+    python benchmarks/maml_reproduce.py --env cheetah_dir --algo meta_trpo anil_trpo --iterations 60 --markdown
 """
 
 from __future__ import annotations
@@ -37,12 +34,6 @@ ALGOS: dict[str, tuple[type, dict[str, Any]]] = {
 RELU_2X100 = {"net_arch": [100, 100], "activation_fn": th.nn.ReLU}
 # preset -> settings; "paper" maps a number of adaptation steps to the published return (or success rate)
 PRESETS: dict[str, dict[str, Any]] = {
-    "navigation": {
-        "make_env": lambda seed, split, n: sb3_meta.Navigation2DEnv(n_envs=n, seed=seed, split=split),
-        "meta_batch_size": 20, "episodes_per_task": 20, "horizon": 100, "n_envs": 400,
-        "test_tasks": 40, "adapt_steps": (0, 1, 2, 3), "metric": "return",
-        "paper": {0: -40.41, 1: -11.68, 2: -3.33, 3: -3.23}, "source": "MAML paper, Table 4",
-    },
     "cheetah_dir": {
         "make_env": lambda seed, split, n: sb3_meta.HalfCheetahDirEnv(n_envs=n, seed=seed, split=split),
         "meta_batch_size": 10, "episodes_per_task": 10, "horizon": 200, "n_envs": 20,
@@ -112,7 +103,7 @@ def run(preset_name: str, algo: str, seed: int, iterations: int, metaworld_eval:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--env", default="navigation", choices=list(PRESETS))
+    parser.add_argument("--env", default="cheetah_dir", choices=list(PRESETS))
     parser.add_argument("--algo", nargs="+", default=["meta_trpo", "anil_trpo", "meta_ppo"], choices=list(ALGOS))
     parser.add_argument("--iterations", type=int, default=100)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])

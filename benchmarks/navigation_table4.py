@@ -53,6 +53,8 @@ STEPS_PER_ITERATION = 20 * 20 * 100 * 2  # tasks x episodes x H, pre- and post-a
 #: Table 4 of the MAML paper (after 0, 1, 2, 3 steps).
 PAPER = {0: -40.41, 1: -11.68, 2: -3.33, 3: -3.23}
 TEST_GOALS, TEST_SEED, ADAPT_STEPS = 40, 2017, (0, 1, 2, 3)
+#: Test-time step-size schedules tried on *train* goals (the first is MAML's: alpha, then alpha / 2).
+STEP_SIZE_CANDIDATES: tuple[tuple[float, ...], ...] = ((0.1, 0.05), (0.1, 0.025), (0.1, 0.05, 0.025), (0.1, 0.0125))
 
 
 def run_name(algo: str, seed: int, exact: bool) -> str:
@@ -108,6 +110,8 @@ def evaluate(args: argparse.Namespace) -> None:
     paper_env = sb3_meta.Navigation2DEnv(n_envs=TEST_GOALS * 40, seed=TEST_SEED, split="test")
     episodes_env = sb3_meta.Navigation2DEnv(n_envs=TEST_GOALS * 20, seed=TEST_SEED, split="test")
     goals = paper_env.sample_tasks(TEST_GOALS, split="test", seed=TEST_SEED)
+    train_env = sb3_meta.Navigation2DEnv(n_envs=TEST_GOALS * 40, seed=TEST_SEED)
+    train_goals = train_env.sample_tasks(TEST_GOALS, split="train", seed=TEST_SEED)
     for folder in sorted(RESULTS.iterdir()):
         run_file, model_file = folder / "run.json", MODELS / f"{folder.name}.zip"
         if not run_file.exists() or not model_file.exists():
@@ -126,6 +130,27 @@ def evaluate(args: argparse.Namespace) -> None:
             result = evaluate_adaptation(model, env, tasks=goals, adapt_steps=ADAPT_STEPS, **options)
             results[protocol] = {"summary": result.summary(), "protocol": result.protocol, "step_sizes": result.step_sizes}
             print(f"{folder.name} ({protocol} protocol)\n{result.table()}", flush=True)
+        # Step sizes selected on train goals (mean return after 2 and 3 steps), then reported on the test goals
+        selection = {}
+        for schedule in STEP_SIZE_CANDIDATES:
+            th.manual_seed(TEST_SEED)
+            result = evaluate_adaptation(
+                model, train_env, tasks=train_goals, adapt_steps=ADAPT_STEPS, batch_timesteps=4000, inner_lr=schedule
+            )
+            selection[schedule] = (result.mean_return(2) + result.mean_return(3)) / 2
+        chosen = max(selection, key=lambda schedule: selection[schedule])
+        th.manual_seed(TEST_SEED)
+        result = evaluate_adaptation(
+            model, paper_env, tasks=goals, adapt_steps=ADAPT_STEPS, batch_timesteps=4000, inner_lr=chosen
+        )
+        results["paper_selected_step_sizes"] = {
+            "summary": result.summary(),
+            "protocol": result.protocol,
+            "step_sizes": result.step_sizes,
+            "schedule": list(chosen),
+            "train_goal_scores": {str(list(k)): v for k, v in selection.items()},
+        }
+        print(f"{folder.name} (paper protocol, step sizes {chosen} selected on train goals)\n{result.table()}", flush=True)
         results["date"] = datetime.date.today().isoformat()
         atomic_write_text(folder / "eval.json", json.dumps(results, indent=2))
 

@@ -23,7 +23,7 @@ import numpy as np
 
 ROOT = pathlib.Path(__file__).resolve().parent
 sys.path.insert(0, str(ROOT))
-from navigation_table4 import ADAPT_STEPS, PAPER, RESULTS, TEST_GOALS  # noqa: E402
+from navigation_table4 import ADAPT_STEPS, PAPER, RESULTS, STEP_SIZE_CANDIDATES, TEST_GOALS  # noqa: E402
 
 from sb3_meta.common.io import atomic_write_text, save_figure  # noqa: E402
 
@@ -32,6 +32,11 @@ LABELS = {
     "meta_trpo": "MetaTRPO (MAML)",
     "anil_trpo": 'MetaTRPO, `adapt="head"` (ANIL)',
     "meta_ppo": "MetaPPO (MAML, ProMP-like)",
+}
+PROTOCOLS = {
+    "paper": "paper",
+    "episodes": "episodes",
+    "paper_selected_step_sizes": "paper, step sizes selected on train goals",
 }
 BEGIN, END = "<!-- navigation-table4:begin -->", "<!-- navigation-table4:end -->"
 
@@ -135,6 +140,21 @@ def plot_exact_vs_subsampled(exact: dict[str, Any], subsampled: dict[str, Any], 
     return str(path.relative_to(ROOT.parent))
 
 
+def plot_paths(run: dict[str, Any], path: pathlib.Path) -> str:
+    """Deterministic paths of one model to 4 held-out goals, before and after 1 and 2 steps."""
+    import torch as th
+
+    import sb3_meta
+    from sb3_meta.cli import plot_navigation_trajectories
+    from sb3_meta.maml import MetaPPO, MetaTRPO
+
+    model = (MetaPPO if run["algo"] == "meta_ppo" else MetaTRPO).load(ROOT.parent / run["model"], device="cpu")
+    env = sb3_meta.Navigation2DEnv(n_envs=20, seed=0, split="test")
+    th.manual_seed(0)
+    plot_navigation_trajectories(model, env.sample_tasks(4, split="test", seed=3), str(path), env=env)
+    return str(path.relative_to(ROOT.parent))
+
+
 def navigation_section(runs: list[dict[str, Any]]) -> str:
     main_runs = [r for r in runs if not r["exact"]]
     groups: dict[str, list[dict[str, Any]]] = defaultdict(list)
@@ -165,7 +185,11 @@ def navigation_section(runs: list[dict[str, Any]]) -> str:
         "",
         "- **paper**: MAML's Table 4 protocol — per goal and step, a batch of 4,000 timesteps over 40 sub-envs "
         "(stochastic actions); the return is the mean over the paths that ended in it;",
-        "- **episodes**: sb3_meta's default — 20 complete episodes per goal and step.",
+        "- **episodes**: sb3_meta's default — 20 complete episodes per goal and step;",
+        "- **paper, step sizes selected on train goals**: the paper protocol with the test-time step-size schedule that "
+        f"scored best (mean return after 2 and 3 steps) on {TEST_GOALS} *train* goals among "
+        + ", ".join(f"({', '.join(f'{v:g}' for v in c)})" for c in STEP_SIZE_CANDIDATES)
+        + " (the last one repeating); the test goals play no part in the choice.",
         "",
         f"Machine: {runs[0]['machine']}, one torch thread per run, two runs side by side. Dates: {', '.join(dates)}.",
         "",
@@ -180,11 +204,11 @@ def navigation_section(runs: list[dict[str, Any]]) -> str:
         seeds = ", ".join(str(r["seed"]) for r in done)
         steps = f"{np.mean([r['env_steps'] for r in done]) / 1e6:.1f}M"
         wall = f"{np.mean([r['train_time_s'] for r in done]) / 60:.0f} min"
-        for protocol in ("paper", "episodes"):
+        for protocol in [p for p in PROTOCOLS if all(p in r["eval"] for r in done)]:
             returns = _mean_std([_row(r["eval"][protocol], "return_mean") for r in done])
             success = _mean_std([[_row(r["eval"][protocol], "success_mean")[2]] for r in done])[0]
             lines.append(
-                f"| {LABELS[algo]} | {seeds} | {done[0]['iterations']} | {steps} | {wall} | {protocol} | "
+                f"| {LABELS[algo]} | {seeds} | {done[0]['iterations']} | {steps} | {wall} | {PROTOCOLS[protocol]} | "
                 + " | ".join(returns)
                 + f" | {success} |"
             )
@@ -195,16 +219,27 @@ def navigation_section(runs: list[dict[str, Any]]) -> str:
         "",
         '"±" is the standard deviation over seeds (of the mean over goals). Per run:',
         "",
-        "| run | protocol | after 0 | after 1 | after 2 | after 3 | model |",
-        "| --- | --- | --- | --- | --- | --- | --- |",
+        "| run | protocol | step sizes | after 0 | after 1 | after 2 | after 3 | model |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for run in evaluated + [r for r in runs if r["exact"] and r["eval"]]:
-        for protocol in ("paper", "episodes"):
+        for protocol in [p for p in PROTOCOLS if p in run["eval"]]:
             values = " | ".join(f"{v:.2f}" for v in _row(run["eval"][protocol], "return_mean"))
-            lines.append(f"| {run['name']} ({run['iterations']} it.) | {protocol} | {values} | `{run['model']}` |")
+            sizes = ", ".join(f"{v:g}" for v in run["eval"][protocol]["step_sizes"])
+            lines.append(
+                f"| {run['name']} ({run['iterations']} it.) | {PROTOCOLS[protocol]} | {sizes} | {values} | `{run['model']}` |"
+            )
     if groups:
         image = pathlib.Path(plot_curves(groups, DOCS / "img" / "navigation_curves.png")).relative_to("docs")
         lines += ["", f"![2D navigation curves]({image})"]
+        shown = next(iter(groups.values()))[0]
+        paths = pathlib.Path(plot_paths(shown, DOCS / "img" / "navigation_paths.png")).relative_to("docs")
+        lines += [
+            "",
+            f"Deterministic paths of `{shown['name']}` to 4 held-out goals, adapted with 20 episodes per step (α, then α/2):",
+            "",
+            f"![paths before and after adaptation]({paths})",
+        ]
     exact = next((r for r in runs if r["exact"]), None)
     subsampled = next((r for r in main_runs if exact and r["algo"] == exact["algo"] and r["seed"] == exact["seed"]), None)
     if exact and subsampled:

@@ -35,7 +35,12 @@ def _set_threads(n: int) -> None:
 
 
 def plot_navigation_trajectories(
-    model: Any, tasks: Sequence[Any], path: str, adapt_steps: Sequence[int] = (1, 2), episodes: int = 20
+    model: Any,
+    tasks: Sequence[Any],
+    path: str,
+    adapt_steps: Sequence[int] = (1, 2),
+    episodes: int = 20,
+    env: Any = None,
 ) -> str:
     """Draw, for each goal, the deterministic path of the meta-policy and of the policies adapted to it.
 
@@ -44,6 +49,7 @@ def plot_navigation_trajectories(
     :param path: the PNG to write
     :param adapt_steps: draw the path after each of these numbers of inner steps
     :param episodes: episodes per inner step
+    :param env: the Navigation2D task distribution to adapt on (default: the model's env)
     """
     import matplotlib
 
@@ -72,7 +78,7 @@ def plot_navigation_trajectories(
         before = trajectory(model, task)
         ax.plot(before[:, 0], before[:, 1], "-", color="tab:gray", label="before adaptation")
         for i, n_steps in enumerate(adapt_steps):
-            after = trajectory(model.adapt(task=task, n_steps=n_steps, episodes=episodes), task)
+            after = trajectory(model.adapt(env, task=task, n_steps=n_steps, episodes=episodes), task)
             label = f"after {n_steps} step{'s' if n_steps > 1 else ''}"
             ax.plot(after[:, 0], after[:, 1], "-", color=colors[i % len(colors)], label=label)
         ax.plot(*task.goal, "*", color="tab:red", markersize=14, label="goal")

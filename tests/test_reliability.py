@@ -308,3 +308,21 @@ def test_learn_zero_or_negative_is_a_no_op():
             model.learn(total)
         assert model.num_timesteps == 0
         assert all(th.equal(a, b) for a, b in zip(before, model.policy.parameters()))
+
+
+def test_finite_update_clears_gradients_of_a_non_finite_loss():
+    from sb3_meta.common.checks import finite_update
+
+    layer = th.nn.Linear(2, 1)
+    optimizer = th.optim.Adam(layer.parameters())
+    before = [p.detach().clone() for p in layer.parameters()]
+    loss = layer(th.tensor([[float("nan"), 1.0]])).sum()
+    loss.backward()
+    with pytest.warns(RuntimeWarning, match="Skipped the test step"):
+        assert not finite_update(loss, layer.parameters(), "the test step")
+    assert all(p.grad is None for p in layer.parameters())
+    optimizer.step()  # nothing to apply
+    assert all(th.equal(a, b) for a, b in zip(before, layer.parameters()))
+    loss = layer(th.ones(1, 2)).sum()
+    loss.backward()
+    assert finite_update(loss, layer.parameters(), "the test step")

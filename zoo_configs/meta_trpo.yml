@@ -32,6 +32,7 @@ sb3_meta/Navigation2D-v0:
     - sb3_meta.MetaEvalCallback:
         n_tasks: 40
         adapt_steps: [0, 1, 2, 3]
+        batch_timesteps: 4000          # per goal and step, MAML's sampler (the paths of a 4,000-step batch)
         eval_freq: 50
         verbose: 0
 

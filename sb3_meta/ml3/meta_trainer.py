@@ -30,6 +30,7 @@ import torch as th
 from tqdm.auto import tqdm
 
 from sb3_meta.common.adaptation import sgd_step
+from sb3_meta.common.checks import finite_update
 from sb3_meta.ml3.losses import LearnedLoss
 
 __all__ = ["MetaLossProblem", "MetaLossTrainer", "check_positive", "check_positive_int"]
@@ -183,6 +184,8 @@ class MetaLossTrainer:
     def _meta_step(self, objective: th.Tensor) -> None:
         self.optimizer.zero_grad()
         objective.backward()
+        if not finite_update(objective, self.loss.parameters(), "the learned loss's meta-step"):
+            return
         if self.max_grad_norm is not None:
             th.nn.utils.clip_grad_norm_(self.loss.parameters(), self.max_grad_norm)
         self.optimizer.step()

@@ -30,6 +30,7 @@ from tqdm.auto import tqdm
 
 from sb3_meta.common.adaptation import PolicyFunctional, actor_parameter_names, stack_parameters
 from sb3_meta.common.buffers import Episode, EpisodeBatch, collect_episodes
+from sb3_meta.common.checks import finite_update
 from sb3_meta.maml.policies import MlpPolicy
 from sb3_meta.ml3.losses import LearnedLoss, PolicyLoss
 from sb3_meta.ml3.meta_trainer import MetaLossProblem, MetaLossTrainer, check_positive, check_positive_int
@@ -292,7 +293,8 @@ def fit_policy(
             )
             optim.zero_grad()
             value.backward()
-            optim.step()
+            if finite_update(value, policy.parameters(), "fit_policy's gradient step"):
+                optim.step()
     finally:
         if loss is not None:
             loss.requires_grad_(True)
