@@ -300,3 +300,16 @@ def test_yaml_syntax_errors_and_bad_budgets_get_one_line(tmp_path, capsys):
     assert "is not valid YAML" in single_error_line(capsys)
     assert main(["train", "--algo", "meta_trpo", "--env", NAVIGATION, "-n", "-5"]) == 2
     assert "-n/--n-timesteps must be a positive number" in single_error_line(capsys)
+
+
+def test_evaluate_with_the_papers_protocol_and_step_sizes(tmp_path, capsys):
+    command = zoo_train_command("meta_trpo", tmp_path, extra=["-params", *small_params("meta_trpo", keep_callback=False)])
+    assert main(command) == 0
+    run = tmp_path / "meta_trpo" / "sb3_meta-Navigation2D-v0_1"
+    capsys.readouterr()
+    summary = tmp_path / "summary.json"
+    argv = ["evaluate", str(run), "--n-tasks", "2", "--adapt-steps", "0", "1", "2", "--batch-timesteps", "400"]
+    assert main([*argv, "--inner-lr", "0.2", "0.05", "--json", str(summary), "--plot", ""]) == 0
+    assert "batches of 400 timesteps" in capsys.readouterr().out
+    numbers = json.loads(summary.read_text())
+    assert numbers["protocol"] == "batch_timesteps" and numbers["step_sizes"] == pytest.approx([0.2, 0.05])
