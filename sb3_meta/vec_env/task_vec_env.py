@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import math
 import time
 from collections import deque
 from collections.abc import Sequence
@@ -172,8 +173,14 @@ class TaskVecEnv(VecMonitor):
 
     def _check_finite(self, observations: VecEnvObs, rewards: np.ndarray | None, where: str) -> None:
         """Raise a ``ValueError`` naming the first sub-env whose observation or reward is not finite."""
-        arrays = list(observations.values()) if isinstance(observations, dict) else [observations]
-        checks = [("observation", np.asarray(a).reshape(self.num_envs, -1)) for a in arrays if np.asarray(a).dtype.kind == "f"]
+        arrays = [np.asarray(a) for a in (observations.values() if isinstance(observations, dict) else [observations])]
+        arrays = [a for a in arrays if a.dtype.kind == "f"]
+        # Fast path, a few microseconds a step: a sum is finite when every term is (a finite overflow to inf only
+        # sends us to the exact check below, which then finds nothing).
+        total = sum(float(a.sum()) for a in arrays) + (0.0 if rewards is None else float(np.sum(rewards)))
+        if math.isfinite(total):
+            return
+        checks = [("observation", a.reshape(self.num_envs, -1)) for a in arrays]
         if rewards is not None:
             checks.append(("reward", np.asarray(rewards, dtype=np.float64).reshape(self.num_envs, -1)))
         for what, values in checks:
