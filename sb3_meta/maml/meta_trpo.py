@@ -38,7 +38,9 @@ class MetaTRPO(MetaOnPolicyAlgorithm):
     :param line_search_shrinking_factor: step shrink factor of the line search
     :param line_search_max_iter: line-search steps
     :param hvp_subsample: fraction of the meta-batch's tasks whose episodes enter the Hessian-vector products
-        (as TRPO sub-samples its Fisher-vector products; the gradient and the line search use every task)
+        (as TRPO sub-samples its Fisher-vector products; the gradient and the line search use every task).
+        The default 0.25 learned as exact HVPs (1.0) did over 250 meta-iterations of MAML's 2D navigation at a third
+        of the update time (docs/results.md, Table 4 section); at least one task always enters.
     :param kwargs: see :class:`~sb3_meta.maml.base.MetaOnPolicyAlgorithm`
     """
 
@@ -59,7 +61,7 @@ class MetaTRPO(MetaOnPolicyAlgorithm):
         cg_damping: float = 1e-5,
         line_search_shrinking_factor: float = 0.5,
         line_search_max_iter: int = 15,
-        hvp_subsample: float = 1.0,
+        hvp_subsample: float = 0.25,
         **kwargs: Any,
     ) -> None:
         self.hvp_subsample = check_range("hvp_subsample", hvp_subsample, 0.0, 1.0, low_open=True)
