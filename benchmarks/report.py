@@ -215,6 +215,16 @@ def navigation_section(runs: list[dict[str, Any]]) -> str:
     lines.append(
         f"| MAML paper, Table 4 | - | up to 500 | - | - | paper | {' | '.join(f'{PAPER[k]:.2f}' for k in ADAPT_STEPS)} | - |"
     )
+    lines += ["", "Targets (mean over seeds, paper protocol): after 1 step >= -11.68, after 2 steps >= -3.33.", ""]
+    for algo, group in groups.items():
+        done = [r for r in group if r["eval"]]
+        for protocol in [p for p in ("paper", "paper_selected_step_sizes") if done and all(p in r["eval"] for r in done)]:
+            means = np.mean([_row(r["eval"][protocol], "return_mean") for r in done], axis=0)
+            verdicts = [
+                f"after {k} step{'s' if k > 1 else ''} {means[k]:.2f} ({'met' if means[k] >= PAPER[k] else 'not met'})"
+                for k in (1, 2)
+            ]
+            lines.append(f"- {LABELS[algo]}, {PROTOCOLS[protocol]}: " + ", ".join(verdicts) + ".")
     lines += [
         "",
         '"±" is the standard deviation over seeds (of the mean over goals). Per run:',
