@@ -87,9 +87,10 @@ def plot_navigation_trajectories(
         ax.set_ylim(-0.6, 0.6)
         ax.set_aspect("equal")
         ax.grid(alpha=0.3)
-    axes[0][0].legend(loc="lower left", fontsize=7)
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    figure.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8, frameon=False)
     figure.suptitle(f"{type(model).__name__} on 2D navigation: deterministic paths to held-out goals")
-    figure.tight_layout()
+    figure.tight_layout(rect=(0, 0.07, 1, 1))
     save_figure(figure, path, dpi=110)
     plt.close(figure)
     return path
