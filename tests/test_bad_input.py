@@ -96,7 +96,7 @@ def test_mql(kwargs, message):
     ("make", "message"),
     [
         (lambda: Navigation2D(max_episode_steps=0), "max_episode_steps must be a positive integer"),
-        (lambda: Navigation2D(goal_tolerance=-0.1), "goal_tolerance must be a finite non-negative number"),
+        (lambda: Navigation2D(goal_tolerance=-0.1), "goal_tolerance must be a finite number >= 0"),
         (lambda: Navigation2DVecEnv(n_envs=0), "n_envs must be a positive integer"),
         (lambda: Navigation2D().set_task(GoalTask((0.3,))), "needs 2 coordinates"),
         (lambda: Navigation2DVecEnv(2).set_task(GoalTask((0.1, 0.2, 0.3)), index=0), "needs 2 coordinates"),

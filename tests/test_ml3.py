@@ -144,9 +144,9 @@ def test_bad_input():
         RegressionLoss(1, activation="gelu")
     problem = RegressionProblem(mlp(1, 1, [4]), [sine_task(n_points=5)])
     for kwargs, message in (
-        ({"inner_lr": 0.0}, "inner_lr must be a positive number"),
-        ({"inner_lr": -1e-3}, "inner_lr must be a positive number"),
-        ({"outer_lr": 0}, "outer_lr must be a positive number"),
+        ({"inner_lr": 0.0}, "inner_lr must be a finite number > 0"),
+        ({"inner_lr": -1e-3}, "inner_lr must be a finite number > 0"),
+        ({"outer_lr": 0}, "outer_lr must be a finite number > 0"),
         ({"inner_steps": 0}, "inner_steps must be a positive integer"),
         ({"inner_steps": 1.5}, "inner_steps must be a positive integer"),
         ({"tasks_per_iteration": 0}, "tasks_per_iteration must be a positive integer"),
@@ -154,7 +154,7 @@ def test_bad_input():
         with pytest.raises(ValueError, match=message):
             MetaLossTrainer(problem, loss, **kwargs)
     trainer = MetaLossTrainer(problem, loss)
-    with pytest.raises(ValueError, match="lr must be a positive number"):
+    with pytest.raises(ValueError, match="lr must be a finite number > 0"):
         trainer.fit(problem.train_tasks[0], 3, lr=-0.1)
     with pytest.raises(ValueError, match="model predicts shape"):
         MetaLossTrainer(RegressionProblem(mlp(1, 2, [4]), [sine_task(n_points=5)]), loss).meta_train(1)

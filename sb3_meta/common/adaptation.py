@@ -22,6 +22,8 @@ from stable_baselines3.common.torch_layers import FlattenExtractor
 from torch import nn
 from torch.func import functional_call, vmap
 
+from sb3_meta.common.checks import check_number
+
 __all__ = [
     "ADAPT_CHOICES",
     "InnerStepSizes",
@@ -220,8 +222,7 @@ class InnerStepSizes(nn.Module):
 
     def __init__(self, names: list[str], inner_lr: float, inner_steps: int, learnable: bool = False) -> None:
         super().__init__()
-        if inner_lr <= 0:
-            raise ValueError(f"inner_lr must be positive, got {inner_lr}.")
+        inner_lr = check_number("inner_lr", inner_lr, positive=True)
         self.names = list(names)
         self.log_lrs = nn.Parameter(th.full((inner_steps, len(names)), math.log(inner_lr)), requires_grad=learnable)
 

@@ -36,6 +36,8 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
+from sb3_meta.common.checks import check_count, check_number, check_range
+
 __all__ = [
     "canonical_correlations",
     "cca_similarity",
@@ -156,12 +158,11 @@ def canonical_correlations(
         representation is constant.
     :raises ValueError: on mismatched or too few rows, non-finite values or invalid options.
     """
-    if epsilon < 0:
-        raise ValueError(f"epsilon must be non-negative, got {epsilon}.")
-    if n_components is not None and n_components < 1:
-        raise ValueError(f"n_components must be a positive integer, got {n_components}.")
-    if keep_variance is not None and not 0.0 < keep_variance <= 1.0:
-        raise ValueError(f"keep_variance must lie in (0, 1], got {keep_variance}.")
+    check_number("epsilon", epsilon, non_negative=True)
+    if n_components is not None:
+        check_count("n_components", n_components)
+    if keep_variance is not None:
+        check_range("keep_variance", keep_variance, 0.0, 1.0, low_open=True)
     xm, ym = _check_pair(x, y)
     xc, x_constant = _center(xm)
     yc, y_constant = _center(ym)

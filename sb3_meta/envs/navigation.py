@@ -28,6 +28,7 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
+from sb3_meta.common.checks import check_count, check_number
 from sb3_meta.common.tasks import ContinuousTaskDistribution, GoalTask, MetaEnvMixin
 
 __all__ = ["Navigation2D", "Navigation2DVecEnv", "navigation_task_distribution"]
@@ -62,10 +63,8 @@ MAX_STEP = 0.1
 
 
 def _check_options(max_episode_steps: int, goal_tolerance: float) -> None:
-    if not isinstance(max_episode_steps, (int, np.integer)) or isinstance(max_episode_steps, bool) or max_episode_steps < 1:
-        raise ValueError(f"max_episode_steps must be a positive integer, got {max_episode_steps!r}.")
-    if not np.isfinite(goal_tolerance) or goal_tolerance < 0:
-        raise ValueError(f"goal_tolerance must be a finite non-negative number, got {goal_tolerance!r}.")
+    check_count("max_episode_steps", max_episode_steps)
+    check_number("goal_tolerance", goal_tolerance, non_negative=True)
 
 
 def _navigation_spaces(normalize_actions: bool) -> tuple[spaces.Box, spaces.Box, float]:
@@ -150,8 +149,7 @@ class Navigation2DVecEnv(VecEnv):
         goal_tolerance: float = 0.01,
         normalize_actions: bool = True,
     ) -> None:
-        if not isinstance(n_envs, (int, np.integer)) or isinstance(n_envs, bool) or n_envs < 1:
-            raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}.")
+        check_count("n_envs", n_envs)
         _check_options(max_episode_steps, goal_tolerance)
         observation_space, action_space, self.action_scale = _navigation_spaces(normalize_actions)
         self.render_mode = None

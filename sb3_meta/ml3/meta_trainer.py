@@ -30,7 +30,7 @@ import torch as th
 from tqdm.auto import tqdm
 
 from sb3_meta.common.adaptation import sgd_step
-from sb3_meta.common.checks import finite_update
+from sb3_meta.common.checks import check_count, check_number, finite_update
 from sb3_meta.ml3.losses import LearnedLoss
 
 __all__ = ["MetaLossProblem", "MetaLossTrainer", "check_positive", "check_positive_int"]
@@ -39,17 +39,15 @@ Params = dict[str, th.Tensor]
 
 
 def check_positive(**values: float) -> None:
-    """Raise a ``ValueError`` naming every argument that is not a positive number."""
+    """Raise a ``ValueError`` naming the first argument that is not a finite positive number."""
     for name, value in values.items():
-        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) or not value > 0:
-            raise ValueError(f"{name} must be a positive number, got {value!r}.")
+        check_number(name, value, positive=True)
 
 
 def check_positive_int(**values: int) -> None:
-    """Raise a ``ValueError`` naming every argument that is not a positive integer."""
+    """Raise a ``ValueError`` naming the first argument that is not a positive integer."""
     for name, value in values.items():
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-            raise ValueError(f"{name} must be a positive integer (at least 1), got {value!r}.")
+        check_count(name, value)
 
 
 class MetaLossProblem(ABC):

@@ -8,6 +8,7 @@ from typing import Any, cast
 import gymnasium as gym
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper, VecNormalize, unwrap_vec_wrapper
 
+from sb3_meta.common.checks import check_count
 from sb3_meta.common.tasks import is_meta_env
 from sb3_meta.vec_env.task_vec_env import TaskVecEnv, check_meta_vec_env
 
@@ -68,8 +69,7 @@ def make_meta_vec_env(
     :param monitor_filename: a ``VecMonitor`` CSV log, ``None`` for none
     :param check_finite: stop with a ``ValueError`` at a non-finite observation or reward (SB3's ``VecCheckNan``)
     """
-    if not isinstance(n_envs, int) or isinstance(n_envs, bool) or n_envs < 1:
-        raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}.")
+    n_envs = check_count("n_envs", n_envs)
     from sb3_meta.envs.registration import register_envs
 
     register_envs()
