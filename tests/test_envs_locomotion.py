@@ -451,3 +451,26 @@ def test_missing_robotics_gives_a_clear_import_error(monkeypatch: pytest.MonkeyP
             cls()
     with pytest.raises(ImportError, match="robotics"):
         goal_reaching.import_gymnasium_robotics()
+
+
+@pytest.mark.parametrize(
+    "env_id",
+    [
+        "sb3_meta/Navigation2D-v0",
+        "sb3_meta/HalfCheetahDir-v0",
+        "sb3_meta/HalfCheetahVel-v0",
+        "sb3_meta/AntDir-v0",
+        "sb3_meta/AntGoal-v0",
+        "sb3_meta/HopperParams-v0",
+        "sb3_meta/WalkerParams-v0",
+        "sb3_meta/ReacherGoal-v0",
+        "sb3_meta/PointMazeGoal-v0",
+        "sb3_meta/FetchReachGoal-v0",
+    ],
+)
+def test_every_family_acts_in_minus_one_one(env_id: str) -> None:
+    # SB3 recommends normalized action spaces; MAML's navigation scales them by 0.1 itself
+    space = gym.make(env_id).action_space
+    assert isinstance(space, gym.spaces.Box)
+    np.testing.assert_array_equal(space.low, -1.0)
+    np.testing.assert_array_equal(space.high, 1.0)

@@ -67,6 +67,8 @@ def import_gymnasium_robotics() -> Any:
 class ReacherGoal(_MetaMujocoEnv, ReacherEnv):
     """Reacher with the target position as the hidden task.
 
+    Actions: gymnasium's v5 joint torques in [-1, 1] (the actuators' control range), passed to MuJoCo unchanged.
+
     Goals are uniform in Reacher's disc of radius 0.2 (``r = 0.2 sqrt(U)``, angle ``U[0, 2π)``,
     the same distribution as Reacher's rejection sampling) and are placed at every reset
     instead of Reacher's random target. The arm's initial state is randomized as in Reacher.
@@ -180,6 +182,8 @@ _MAZE_NAMES = {"UMaze": "U_MAZE", "Open": "OPEN", "Medium": "MEDIUM_MAZE", "Larg
 
 class PointMazeGoal(_GoalEnvWrapper):
     """PointMaze (gymnasium-robotics, dense reward) with the goal cell as the hidden task.
+
+    Actions: gymnasium-robotics' force on the ball in [-1, 1]^2, passed through unchanged.
 
     A task is a :class:`GoalTask` holding the (x, y) center of a free maze cell; :meth:`cell_task`
     and :meth:`task_cell` convert between cells ``(row, col)`` and tasks. The goal is put
@@ -299,6 +303,8 @@ class PointMazeGoal(_GoalEnvWrapper):
 
 class FetchReachGoal(_GoalEnvWrapper):
     """FetchReach (gymnasium-robotics v4 bindings, dense reward) with the 3D goal as the hidden task.
+
+    Actions: gymnasium-robotics' end-effector displacement and gripper command in [-1, 1]^4, passed through unchanged.
 
     Goals are uniform in the box FetchReach samples from: the initial gripper position
     ``± target_range`` (0.15 m) per axis. At reset the sampled goal of FetchReach is replaced

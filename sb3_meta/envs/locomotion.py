@@ -231,6 +231,8 @@ class _MetaMujocoEnv(MetaEnvMixin):
 class HalfCheetahDir(_MetaMujocoEnv, HalfCheetahEnv):
     """HalfCheetah running forward (+1) or backward (-1): MAML's goal-direction cheetah (Finn et al., 2017, Sec. 5.3).
 
+    Actions: gymnasium's v5 joint torques in [-1, 1] (the actuators' control range), passed to MuJoCo unchanged.
+
     Reward (MAML's rllab ``half_cheetah_env_rand_direc``, ProMP ``half_cheetah_rand_direc``):
     ``direction * v_x - 0.5 * 0.1 * |a|^2``, where ``v_x`` is the root's forward velocity,
     i.e. ``ctrl_cost_weight=0.05``. The observation is gymnasium's (root x excluded), so the
@@ -264,6 +266,8 @@ class HalfCheetahDir(_MetaMujocoEnv, HalfCheetahEnv):
 
 class HalfCheetahVel(_MetaMujocoEnv, HalfCheetahEnv):
     """HalfCheetah tracking a target forward velocity: MAML's goal-velocity cheetah, PEARL's ``cheetah-vel``.
+
+    Actions: gymnasium's v5 joint torques in [-1, 1] (the actuators' control range), passed to MuJoCo unchanged.
 
     Reward (MAML's rllab ``half_cheetah_env_rand``, ProMP ``half_cheetah_rand_vel``, PEARL):
     ``-|v_x - v_goal| - 0.5 * 0.1 * |a|^2`` (``ctrl_cost_weight=0.05``). Target velocities are
@@ -325,6 +329,8 @@ class HalfCheetahVel(_MetaMujocoEnv, HalfCheetahEnv):
 class AntDir(_MetaMujocoEnv, AntEnv):
     """Ant running forward (+1) or backward (-1) along x: MAML's ant direction task, as in ProMP's ``ant_rand_direc``.
 
+    Actions: gymnasium's v5 joint torques in [-1, 1] (the actuators' control range), passed to MuJoCo unchanged.
+
     Reward (ProMP): ``direction * v_x - 0.5 * |a|^2 - 0.5e-3 * |clip(cfrc_ext, -1, 1)|^2 + 1``
     (survive bonus 1 while healthy), the episode terminates when the torso leaves
     ``z in [0.2, 1.0]``. These are gymnasium Ant v5's defaults with ``v_x`` multiplied by the
@@ -353,6 +359,8 @@ class AntDir(_MetaMujocoEnv, AntEnv):
 
 class AntGoal(_MetaMujocoEnv, AntEnv):
     """Ant walking to a 2D goal in a disc of radius 3: PEARL's ``ant-goal`` (Rakelly et al., 2019).
+
+    Actions: gymnasium's v5 joint torques in [-1, 1] (the actuators' control range), passed to MuJoCo unchanged.
 
     Reward (PEARL, rlkit ``ant_goal``): ``-|xy_torso - goal|_1 - 0.1 * |a|^2
     - 0.5e-3 * |clip(cfrc_ext, -1, 1)|^2 + 0`` (no survive bonus) and no termination, i.e.
@@ -528,6 +536,8 @@ class _DynamicsMixin(_MetaMujocoEnv):
 
 
 _DYNAMICS_DOC = """
+
+    Actions: gymnasium's v5 joint torques in [-1, 1] (the actuators' control range), passed to MuJoCo unchanged.
 
     Tasks follow the rand-param envs of PEARL and MQL (``rand_param_envs/base.py``,
     ``log_scale_limit=3.0``): every entry of the model arrays gets its own multiplier

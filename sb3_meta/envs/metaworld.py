@@ -333,6 +333,8 @@ class _NotReset:
 class MetaWorldEnv(MetaEnvMixin, gym.Env):
     """A MetaWorld benchmark as one gymnasium env that switches between its tasks.
 
+    Actions: MetaWorld's [-1, 1]^4 (end-effector motion and gripper effort), passed through unchanged.
+
     ``set_task(task)`` takes effect at the next ``reset()``; a task of another class switches
     to that class's MuJoCo env, made on first use and kept. The observation and action spaces
     are the same for all classes of the benchmark (checked at construction).
