@@ -396,7 +396,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m sb3_meta", description="sb3_meta: meta-RL for Stable-Baselines3.")
     commands = parser.add_subparsers(dest="command", required=True)
     demo_parser = commands.add_parser("demo", help="meta-train MetaTRPO on 2D navigation and meta-test it")
-    demo_parser.add_argument("--iterations", type=positive_int, default=50, help="meta-iterations (default: 50)")
+    demo_parser.add_argument("--iterations", type=positive_int, default=40, help="meta-iterations (default: 40)")
     demo_parser.add_argument("--meta-batch-size", type=positive_int, default=20)
     demo_parser.add_argument("--episodes-per-task", type=positive_int, default=20)
     demo_parser.add_argument(
