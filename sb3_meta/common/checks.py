@@ -83,9 +83,10 @@ def finite_update(loss: th.Tensor, parameters: Iterable[th.Tensor], update: str)
     """
     parameters = list(parameters)
     grads = [p.grad for p in parameters if p.grad is not None]
-    finite = bool(th.isfinite(loss.detach()).all())
-    if finite and grads:
-        finite = bool(th.isfinite(th.nn.utils.get_total_norm(grads)))
+    total = loss.detach().sum()
+    if grads:
+        total = total + th.nn.utils.get_total_norm(grads)  # finite iff the loss and every gradient are (one sync)
+    finite = bool(th.isfinite(total))
     if not finite:
         warnings.warn(
             f"Skipped {update}: its loss or gradient is not finite (loss {float(loss.detach().sum())}). "
