@@ -177,6 +177,8 @@ def navigation_section(runs: list[dict[str, Any]]) -> str:
         "python benchmarks/navigation_table4.py evaluate && python benchmarks/report.py navigation",
         "```",
         "",
+        "The first three commands ran for seeds 0, 1 and 2 (`--seed`), two runs at a time.",
+        "",
         "2x100 ReLU policy, actions in [-1, 1] scaled by 0.1 (MAML's code), 20 tasks x 20 episodes per meta-iteration "
         "(400 native sub-envs), H=100, inner step 0.1, one inner step in training, KL bound 0.01 (MetaTRPO: CG 10 "
         "iterations, damping 1e-5, HVPs on a quarter of the tasks), MetaPPO: Adam 3e-4, 5 epochs, clip 0.2. "
