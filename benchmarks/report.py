@@ -183,7 +183,7 @@ def navigation_section(runs: list[dict[str, Any]]) -> str:
         "(400 native sub-envs), H=100, inner step 0.1, one inner step in training, KL bound 0.01 (MetaTRPO: CG 10 "
         "iterations, damping 1e-5, HVPs on a quarter of the tasks), MetaPPO: Adam 3e-4, 5 epochs, clip 0.2. "
         f"Meta-test on the same {TEST_GOALS} held-out goals for every model, step sizes 0.1 then 0.05 (MAML's evaluation), "
-        "two protocols:",
+        "unless said otherwise; three protocols:",
         "",
         "- **paper**: MAML's Table 4 protocol — per goal and step, a batch of 4,000 timesteps over 40 sub-envs "
         "(stochastic actions); the return is the mean over the paths that ended in it;",
