@@ -35,14 +35,20 @@ def _with_suffix(path: str | pathlib.Path, suffix: str) -> pathlib.Path:
     return target if target.suffix else target.with_name(f"{target.name}.{suffix}")
 
 
+def _existing(path: str | pathlib.Path | io.BufferedIOBase) -> pathlib.Path | io.BufferedIOBase:
+    """The file SB3's load opens for ``path``: the path itself, else with ``.zip`` added (streams pass through)."""
+    if not isinstance(path, (str, pathlib.Path)):
+        return path
+    candidate = pathlib.Path(path)
+    return candidate if candidate.exists() else _with_suffix(candidate, "zip")
+
+
 def saved_algorithm(path: str | pathlib.Path | io.BufferedIOBase) -> str | None:
     """The name of the class that saved the model at ``path`` (``None`` for files saved without it).
 
     :raises ValueError: the file is not a zip archive with SB3's ``data`` entry
     """
-    if isinstance(path, (str, pathlib.Path)):
-        candidate = pathlib.Path(path)
-        path = candidate if candidate.exists() else _with_suffix(candidate, "zip")
+    path = _existing(path)
     try:
         with zipfile.ZipFile(path) as archive:
             if "data" not in archive.namelist():
@@ -111,10 +117,8 @@ class AtomicSaveLoadMixin:
 
 
 def _require_entry(path: str | pathlib.Path | io.BufferedIOBase, entry: str, class_name: str) -> None:
-    if isinstance(path, (str, pathlib.Path)):
-        candidate = pathlib.Path(path)
-        path = candidate if candidate.exists() else _with_suffix(candidate, "zip")
-    else:
+    path = _existing(path)
+    if isinstance(path, io.IOBase):
         path.seek(0)
     with zipfile.ZipFile(path) as archive:
         if entry not in archive.namelist():
