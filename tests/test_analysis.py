@@ -3,7 +3,7 @@ import pytest
 import torch
 from stable_baselines3 import PPO
 
-from sb3_meta.common.analysis import (
+from sb3_meta.common.maml.analysis import (
     canonical_correlations,
     cca_similarity,
     layer_activations,

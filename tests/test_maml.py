@@ -273,7 +273,7 @@ def test_learning_improves_post_adaptation_return():
 @pytest.mark.parametrize("adapt", ["all", "head"])
 def test_batched_mlp_matches_vmap(adapt):
     """The plain-MLP fast path computes what vmap over functional_call computes, gradients included."""
-    from sb3_meta.common.adaptation import stack_parameters
+    from sb3_meta.common.maml.functional import stack_parameters
 
     model = tiny_model(adapt=adapt)
     functional = model.functional

@@ -11,8 +11,8 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 
-from sb3_meta.common.baselines import discounted_returns, fit_linear_baseline, gae_advantages
 from sb3_meta.common.checks import check_count
+from sb3_meta.common.maml.baselines import discounted_returns, fit_linear_baseline, gae_advantages
 from sb3_meta.vec_env.task_vec_env import get_task_vec_env
 
 if TYPE_CHECKING:

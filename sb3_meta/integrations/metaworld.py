@@ -42,9 +42,9 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 
-from sb3_meta.common.adaptation import stack_parameters
 from sb3_meta.common.buffers import Episode, EpisodeBatch
 from sb3_meta.common.checks import check_count
+from sb3_meta.common.maml.functional import stack_parameters
 from sb3_meta.maml.base import AdaptedPolicy, MetaOnPolicyAlgorithm
 
 __all__ = [

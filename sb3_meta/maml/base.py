@@ -15,9 +15,15 @@ from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_meta.common.adaptation import InnerStepSizes, PolicyFunctional, adapted_parameter_names, sgd_step, stack_parameters
 from sb3_meta.common.buffers import Episode, EpisodeBatch, collect_episodes
 from sb3_meta.common.checks import check_count, check_number, check_range, check_spaces_match, check_step_sizes
+from sb3_meta.common.maml.functional import (
+    InnerStepSizes,
+    PolicyFunctional,
+    adapted_parameter_names,
+    sgd_step,
+    stack_parameters,
+)
 from sb3_meta.common.save_util import AtomicSaveLoadMixin
 from sb3_meta.maml.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
 from sb3_meta.vec_env import TaskVecEnv, as_task_vec_env, get_task_vec_env

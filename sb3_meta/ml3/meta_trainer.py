@@ -29,8 +29,8 @@ import numpy as np
 import torch as th
 from tqdm.auto import tqdm
 
-from sb3_meta.common.adaptation import sgd_step
 from sb3_meta.common.checks import check_count, check_number, finite_update
+from sb3_meta.common.maml.functional import sgd_step
 from sb3_meta.ml3.losses import LearnedLoss
 
 __all__ = ["MetaLossProblem", "MetaLossTrainer", "check_positive", "check_positive_int"]

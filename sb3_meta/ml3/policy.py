@@ -28,9 +28,9 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.policies import ActorCriticPolicy
 from tqdm.auto import tqdm
 
-from sb3_meta.common.adaptation import PolicyFunctional, actor_parameter_names, stack_parameters
 from sb3_meta.common.buffers import Episode, EpisodeBatch, collect_episodes
 from sb3_meta.common.checks import finite_update
+from sb3_meta.common.maml.functional import PolicyFunctional, actor_parameter_names, stack_parameters
 from sb3_meta.maml.policies import MlpPolicy
 from sb3_meta.ml3.losses import LearnedLoss, PolicyLoss
 from sb3_meta.ml3.meta_trainer import MetaLossProblem, MetaLossTrainer, check_positive, check_positive_int
