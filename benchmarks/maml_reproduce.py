@@ -27,9 +27,9 @@ from sb3_meta.maml import MetaPPO, MetaTRPO
 
 ALGOS: dict[str, tuple[type, dict[str, Any]]] = {
     "meta_trpo": (MetaTRPO, {"hvp_subsample": 1.0}),  # exact Hessian-vector products, as recorded in docs/results.md
-    "anil_trpo": (MetaTRPO, {"adapt": "head", "hvp_subsample": 1.0}),
+    "anil_trpo": (MetaTRPO, {"adapt_layers": "head", "hvp_subsample": 1.0}),
     "meta_ppo": (MetaPPO, {"learning_rate": 3e-4, "n_epochs": 5, "clip_range": 0.2}),
-    "anil_ppo": (MetaPPO, {"adapt": "head", "learning_rate": 3e-4, "n_epochs": 5, "clip_range": 0.2}),
+    "anil_ppo": (MetaPPO, {"adapt_layers": "head", "learning_rate": 3e-4, "n_epochs": 5, "clip_range": 0.2}),
 }
 RELU_2X100 = {"net_arch": [100, 100], "activation_fn": th.nn.ReLU}
 # preset -> settings; "paper" maps a number of adaptation steps to the published return (or success rate)

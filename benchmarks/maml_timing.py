@@ -23,9 +23,9 @@ from sb3_meta.maml import MetaPPO, MetaTRPO
 ALGOS = {
     "meta_trpo": (MetaTRPO, {"hvp_subsample": 1.0}),  # exact Hessian-vector products, as recorded in docs/results.md
     "meta_trpo_hvp25": (MetaTRPO, {"hvp_subsample": 0.25}),  # Hessian-vector products on a quarter of the tasks
-    "anil_trpo": (MetaTRPO, {"adapt": "head", "hvp_subsample": 1.0}),
+    "anil_trpo": (MetaTRPO, {"adapt_layers": "head", "hvp_subsample": 1.0}),
     "meta_ppo": (MetaPPO, {"n_epochs": 5}),
-    "anil_ppo": (MetaPPO, {"adapt": "head", "n_epochs": 5}),
+    "anil_ppo": (MetaPPO, {"adapt_layers": "head", "n_epochs": 5}),
 }
 # name -> (env constructor, n_envs, meta_batch_size, episodes_per_task, horizon, policy_kwargs)
 ENVS = {

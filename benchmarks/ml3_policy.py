@@ -18,7 +18,8 @@ import time
 import numpy as np
 import torch as th
 
-from sb3_meta.ml3.policy import policy_experiment, samples_to_fraction
+from sb3_meta.ml3.experiments import policy_experiment
+from sb3_meta.ml3.policy import samples_to_fraction
 
 
 def main() -> None:

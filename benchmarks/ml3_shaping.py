@@ -15,7 +15,8 @@ import time
 import numpy as np
 import torch as th
 
-from sb3_meta.ml3.shaping import frequency_task, loss_landscape, shaping_experiment
+from sb3_meta.ml3.experiments import shaping_experiment
+from sb3_meta.ml3.shaping import frequency_task, loss_landscape
 
 NAMES = {"mse": "MSE", "ml3_mse": "ML3 (outer: MSE)", "ml3_shaped": "ML3 (outer: shaping)"}
 

@@ -14,7 +14,7 @@ import time
 import numpy as np
 import torch as th
 
-from sb3_meta.ml3 import sine_experiment
+from sb3_meta.ml3.experiments import sine_experiment
 
 
 def main() -> None:

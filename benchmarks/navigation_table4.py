@@ -40,7 +40,7 @@ RESULTS = ROOT / "results" / "navigation"
 MODELS = ROOT / "models" / "navigation"
 ALGOS: dict[str, tuple[type, dict[str, Any]]] = {
     "meta_trpo": (MetaTRPO, {}),
-    "anil_trpo": (MetaTRPO, {"adapt": "head"}),
+    "anil_trpo": (MetaTRPO, {"adapt_layers": "head"}),
     "meta_ppo": (MetaPPO, {"learning_rate": 3e-4, "n_epochs": 5, "clip_range": 0.2}),
 }
 SETTING = {

@@ -30,7 +30,7 @@ from sb3_meta.common.io import atomic_write_text, save_figure  # noqa: E402
 DOCS = ROOT.parent / "docs"
 LABELS = {
     "meta_trpo": "MetaTRPO (MAML)",
-    "anil_trpo": 'MetaTRPO, `adapt="head"` (ANIL)',
+    "anil_trpo": 'MetaTRPO, `adapt_layers="head"` (ANIL)',
     "meta_ppo": "MetaPPO (MAML, ProMP-like)",
 }
 PROTOCOLS = {

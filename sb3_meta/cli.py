@@ -4,7 +4,7 @@
   held-out goals; it also draws the trajectories before and after adaptation.
 * ``train`` is rl-baselines3-zoo's training command with sb3_meta's algorithms registered
   (:mod:`sb3_meta.integrations.rl_zoo3`): ``python -m sb3_meta train --algo meta_trpo --env sb3_meta/ML1-push-v3``
-  reads ``zoo_configs/meta_trpo.yml``; every zoo flag works (``python -m sb3_meta train -h`` lists them).
+  reads ``sb3_meta/zoo_configs/meta_trpo.yml``; every zoo flag works (``python -m sb3_meta train -h`` lists them).
 * ``evaluate`` runs the meta-test protocol on a run folder ``train`` wrote, prints the before/after table
   and plots it (``--metaworld`` adds MetaWorld's own evaluation for ML benchmarks).
 * ``plot`` draws learning curves of run folders, mean ± std across seeds, with optional smoothing.
@@ -414,7 +414,7 @@ def build_parser() -> argparse.ArgumentParser:
         "train",
         add_help=False,
         help="rl-baselines3-zoo's training command with sb3_meta's algorithms (python -m sb3_meta train -h for its flags)",
-        description="rl_zoo3.train with sb3_meta's algorithms registered; hyperparameters from zoo_configs/<algo>.yml.",
+        description="rl_zoo3.train with sb3_meta's algorithms registered; hyperparameters from sb3_meta/zoo_configs/<algo>.yml.",
     )
     train_parser.set_defaults(func=train)
 

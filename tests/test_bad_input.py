@@ -35,7 +35,7 @@ MAML_CASES = [
     ({"gamma": 1.5}, r"gamma must be in \[0, 1\]"),
     ({"gae_lambda": -0.1}, r"gae_lambda must be in \[0, 1\]"),
     ({"baseline_reg": -1.0}, "baseline_reg must be a finite number >= 0"),
-    ({"adapt": "body"}, "accepted values are 'all'"),
+    ({"adapt_layers": "body"}, "accepted values are 'all'"),
     ({"test_inner_lr": [0.1, 0.0]}, "test_inner_lr"),
     ({"policy_kwargs": {"use_sde": True}}, "do not support gSDE"),
     ({"n_envs": 0}, "n_envs must be a positive integer"),

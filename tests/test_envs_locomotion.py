@@ -23,10 +23,11 @@ from sb3_meta.common.tasks import (
     DynamicsTask,
     FiniteTaskDistribution,
     GoalTask,
+    MetaEnv,
     VelocityTask,
     is_meta_env,
 )
-from sb3_meta.envs import goal_reaching, locomotion
+from sb3_meta.envs import goal_reaching, locomotion, task_families
 from sb3_meta.envs.goal_reaching import FetchReachGoal, PointMazeGoal, ReacherGoal
 from sb3_meta.envs.locomotion import AntDir, AntGoal, HalfCheetahDir, HalfCheetahVel, HopperParams, WalkerParams
 
@@ -162,7 +163,7 @@ def test_task_ranges() -> None:
     assert np.linalg.norm(reacher_goals, axis=1).max() < 0.2
     fetch = FetchReachGoal()
     fetch_goals = np.array([t.goal for t in fetch.sample_tasks(500, seed=0)])
-    center = fetch.env.unwrapped.initial_gripper_xpos
+    center = fetch.initial_gripper_xpos
     assert np.all(np.abs(fetch_goals - center) <= 0.15 + 1e-12)
     assert np.all(np.abs(fetch_goals - center).max(axis=0) > 0.14)
 
@@ -451,6 +452,16 @@ def test_missing_robotics_gives_a_clear_import_error(monkeypatch: pytest.MonkeyP
             cls()
     with pytest.raises(ImportError, match="robotics"):
         goal_reaching.import_gymnasium_robotics()
+    for name in list(sys.modules):
+        if name.startswith("gymnasium_robotics."):
+            monkeypatch.setitem(sys.modules, name, None)
+    spec = importlib.util.spec_from_file_location("_goal_reaching_without_robotics", goal_reaching.__file__)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)  # importing works: the robotics parents become stand-ins
+    module.ReacherGoal()
+    for cls in (module.PointMazeGoal, module.FetchReachGoal):
+        with pytest.raises(ImportError, match=r"pip install sb3_meta\[robotics\]"):
+            cls()
 
 
 @pytest.mark.parametrize(
@@ -474,3 +485,25 @@ def test_every_family_acts_in_minus_one_one(env_id: str) -> None:
     assert isinstance(space, gym.spaces.Box)
     np.testing.assert_array_equal(space.low, -1.0)
     np.testing.assert_array_equal(space.high, 1.0)
+
+
+#: Every registered sb3_meta id but MetaWorld's (tests/test_envs_metaworld.py checks those; building them is slow).
+NON_METAWORLD_IDS = [
+    env_id
+    for family in task_families()
+    if family.env_id.startswith("sb3_meta/") and not str(family.entry_point).startswith("sb3_meta.envs.metaworld:")
+    for env_id in family.env_ids()
+]
+
+
+@pytest.mark.parametrize("env_id", NON_METAWORLD_IDS)
+def test_gym_make_unwrapped_is_the_meta_env(env_id: str) -> None:
+    # every family subclasses the env it builds on: no wrapper stands between gym.make's wrappers and the MetaEnv
+    env = gym.make(env_id)
+    base = env.unwrapped
+    assert isinstance(base, MetaEnv) and isinstance(base, gym.Env) and not isinstance(base, gym.Wrapper)
+    task = base.sample_tasks(2, "test", seed=0)[1]
+    base.set_task(task)
+    assert base.get_task() == task
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.contains(obs)

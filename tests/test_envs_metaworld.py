@@ -12,11 +12,12 @@ import pytest
 pytest.importorskip("metaworld")
 
 import cloudpickle
+import gymnasium as gym
 from gymnasium.utils.env_checker import check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 from stable_baselines3.common.vec_env import SubprocVecEnv
 
-from sb3_meta.common.tasks import GoalTask, is_meta_env
+from sb3_meta.common.tasks import GoalTask, MetaEnv, is_meta_env
 from sb3_meta.envs import metaworld as mw
 from sb3_meta.envs.metaworld import (
     ML1,
@@ -59,6 +60,12 @@ def test_gymnasium_check_env(push: ML1) -> None:
     push.set_task(push.sample_tasks(1, "train", seed=3)[0])
     check_env(push, skip_render_check=True)
     assert is_meta_env(push)
+
+
+def test_gym_make_unwrapped_is_the_meta_env(push: ML1) -> None:
+    env = gym.make("sb3_meta/ML1-push-v3", seed=0)  # the push fixture's benchmark (cached)
+    assert isinstance(env.unwrapped, MetaEnv) and isinstance(env.unwrapped, ML1)
+    assert env.unwrapped.sample_tasks(3, "test", seed=1) == push.sample_tasks(3, "test", seed=1)
 
 
 def test_sb3_check_env(push: ML1) -> None:

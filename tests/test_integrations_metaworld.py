@@ -18,6 +18,7 @@ import sb3_meta.integrations as integrations
 from sb3_meta.common.buffers import Episode, EpisodeBatch
 from sb3_meta.integrations import MetaWorldAgentAdapter, MetaWorldEvaluation, make_metaworld_test_envs, metaworld_evaluate
 from sb3_meta.maml import AdaptedPolicy, MetaPPO, MetaTRPO
+from sb3_meta.mql import MQL
 
 pytestmark = pytest.mark.filterwarnings("ignore:.*Box observation space maximum and minimum values are equal.*")
 
@@ -115,6 +116,22 @@ def test_metaworld_evaluate_meta_ppo_on_given_envs(test_envs) -> None:
         model.env.close()
 
 
+def test_metaworld_evaluate_scores_mql(test_envs) -> None:
+    """MetaWorld's evaluation depends on the meta-learner contract only: it scores an MQL model too."""
+    env = sb3_meta.ML1Env("reach-v3", n_envs=2, seed=0, max_episode_steps=HORIZON)
+    model = MQL("MlpPolicy", env, learning_starts=40, batch_size=16, buffer_size=2_000, history_length=3, context_size=4,
+                adaptation_new_steps=2, adaptation_meta_steps=2, policy_kwargs={"net_arch": [16]}, seed=0)  # fmt: skip
+    try:
+        model.learn(100)
+        before = _state(model)
+        result = metaworld_evaluate(model, num_evals=1, evaluation_episodes=1, envs=test_envs)
+        assert (result.adaptation_steps, result.adaptation_episodes) == (1, 1)
+        _assert_well_formed(result, adaptation_steps=1)
+        _assert_unchanged(model, before)
+    finally:
+        env.close()
+
+
 # ---- the adapter's protocol methods, on scripted timesteps
 
 
@@ -135,7 +152,6 @@ def _scripted_rollout(agent: MetaWorldAgentAdapter, lengths: list[list[int]], rn
         actions, aux = agent.adapt_action(obs)
         assert actions.shape == (n_envs, ACTION_DIM)
         assert np.all(np.abs(actions) <= 1.0)
-        assert aux["log_probs"].shape == (n_envs,)
         rewards = rng.normal(size=n_envs)
         dones = np.array([t + 1 in set(e.tolist()) for e in ends])
         agent.step(_timestep(obs, aux, rewards, dones))
@@ -167,7 +183,7 @@ def test_adapt_runs_the_models_inner_loop_on_metaworlds_episodes(model) -> None:
     rng = np.random.default_rng(0)
     agent = MetaWorldAgentAdapter(model)
     agent.init()
-    assert agent.adapted_parameters is None and agent.n_steps == 0
+    assert agent.n_steps == 0
     # sub-env 0 ends two episodes, sub-env 1 one: the first episode of each is used, running ones are dropped
     first = _scripted_rollout(agent, [[3, 2], [4]], rng)
     agent.adapt()
@@ -175,7 +191,7 @@ def test_adapt_runs_the_models_inner_loop_on_metaworlds_episodes(model) -> None:
     agent.adapt()
     assert agent.n_steps == 2
     expected = _expected_chain(model, [[first[0][:1], first[1][:1]], [second[0], second[1]]])
-    adapted = agent.adapted_parameters
+    adapted = agent.policies.adapted
     assert adapted is not None and adapted.keys() == expected.keys()
     for name, value in expected.items():
         assert value.shape[0] == 2
@@ -185,7 +201,7 @@ def test_adapt_runs_the_models_inner_loop_on_metaworlds_episodes(model) -> None:
     assert len(agent.adaptation_returns[-1]) == 2
     _assert_unchanged(model, before)
     agent.init()  # a new round starts from the meta-policy
-    assert agent.adapted_parameters is None and agent.n_steps == 0
+    assert agent.n_steps == 0 and agent.policies.adapted is None
 
 
 def test_eval_action_acts_like_sb3_predict(model) -> None:
@@ -218,7 +234,7 @@ def test_adapter_errors(model) -> None:
     agent.adapt_action(np.zeros((2, OBS_DIM)))
     with pytest.raises(ValueError, match="one adapter per vector env"):
         agent.eval_action(np.zeros((3, OBS_DIM)))
-    with pytest.raises(TypeError, match="MetaTRPO"):
+    with pytest.raises(TypeError, match="meta-learner"):
         MetaWorldAgentAdapter(object())  # type: ignore[arg-type]
 
 

@@ -80,7 +80,7 @@ def test_kl_hessian_vector_product_matches_double_backward():
     from sb3_contrib.common.utils import flat_grad
 
     for adapt in ("all", "head"):
-        model = tiny_model(adapt=adapt, inner_steps=2, learn_inner_lr=True, inner_loss_weights=[0.4, 0.6])
+        model = tiny_model(adapt_layers=adapt, inner_steps=2, learn_inner_lr=True, inner_loss_weights=[0.4, 0.6])
         model.cg_damping = 0.0
         batches, chain = sampled_batches(model)
         chain = to_double(model, batches, chain)
@@ -97,7 +97,7 @@ def test_kl_hessian_vector_product_matches_double_backward():
 
 
 def test_anil_inner_loop_leaves_the_body_untouched():
-    model = tiny_model(adapt="head")
+    model = tiny_model(adapt_layers="head")
     assert set(model.functional.adapted_names) == {"action_net.weight", "action_net.bias", "log_std"}
     _batches, chain = sampled_batches(model)
     assert set(chain[0]) == {"action_net.weight", "action_net.bias", "log_std"}
@@ -105,7 +105,7 @@ def test_anil_inner_loop_leaves_the_body_untouched():
     for name, value in chain[0].items():
         assert not th.allclose(value[0], theta[name])
     # MAML adapts the body as well
-    maml = tiny_model(adapt="all")
+    maml = tiny_model(adapt_layers="all")
     _, maml_chain = sampled_batches(maml)
     assert "mlp_extractor.policy_net.0.weight" in maml_chain[0]
 
@@ -128,7 +128,7 @@ def test_learned_inner_lr_gets_gradients_and_survives_save_load(tmp_path):
 
 @pytest.mark.parametrize("algo", [MetaTRPO, MetaPPO])
 def test_save_load_identical_predict_and_adaptation(algo, tmp_path):
-    model = tiny_model(algo, adapt="head")
+    model = tiny_model(algo, adapt_layers="head")
     model.learn(1)
     model.save(tmp_path / "model.zip")
     loaded = algo.load(tmp_path / "model.zip", env=model.env)
@@ -142,7 +142,7 @@ def test_save_load_identical_predict_and_adaptation(algo, tmp_path):
     np.testing.assert_allclose(
         adapted.predict(obs, deterministic=True)[0], adapted_loaded.predict(obs, deterministic=True)[0], atol=1e-6
     )
-    assert loaded.adapt_mode == model.adapt_mode == "head" and loaded.inner_lr == model.inner_lr
+    assert loaded.adapt_layers == model.adapt_layers == "head" and loaded.inner_lr == model.inner_lr
 
 
 def test_adapt_leaves_meta_parameters_untouched():
@@ -236,7 +236,7 @@ def test_bad_input():
         ({"inner_lr": 0.0}, "inner_lr must be a finite number > 0"),
         ({"episodes_per_task": 0}, "episodes_per_task must be a positive integer"),
         ({"meta_batch_size": 0}, "meta_batch_size must be a positive integer"),
-        ({"adapt": "body"}, "accepted values are 'all'"),
+        ({"adapt_layers": "body"}, "accepted values are 'all'"),
         ({"inner_loss_weights": [1.0, 2.0]}, "inner_loss_weights must hold 1"),
     ]:
         with pytest.raises(ValueError, match=message):
@@ -275,7 +275,7 @@ def test_batched_mlp_matches_vmap(adapt):
     """The plain-MLP fast path computes what vmap over functional_call computes, gradients included."""
     from sb3_meta.common.maml.functional import stack_parameters
 
-    model = tiny_model(adapt=adapt)
+    model = tiny_model(adapt_layers=adapt)
     functional = model.functional
     assert functional._mlp_layers is not None
     adapted, shared = functional.split(functional.parameters())
@@ -289,7 +289,15 @@ def test_batched_mlp_matches_vmap(adapt):
 
 def test_hvp_subsample():
     model = tiny_model(meta_batch_size=4, n_envs=8, hvp_subsample=0.5)
+    seen = []
+    hvp = model.kl_hessian_vector_product
+
+    def recording(chain, shared, batches, old_dists, meta_params):
+        seen.append([batch.n_tasks for batch in batches])
+        return hvp(chain, shared, batches, old_dists, meta_params)
+
+    model.kl_hessian_vector_product = recording
     model.learn(1, log_interval=None)
-    assert model.logger.name_to_value["train/line_search_steps"] >= 1
+    assert seen == [[2, 2]]  # half of the 4 tasks enter the Hessian-vector products, pre- and post-adaptation
     with pytest.raises(ValueError, match="hvp_subsample"):
         tiny_model(hvp_subsample=0.0)

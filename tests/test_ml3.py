@@ -8,8 +8,11 @@ import torch as th
 from torch import nn
 
 import sb3_meta
+import sb3_meta.ml3
+from sb3_meta.common.maml.functional import actor_modules, gaussian_log_prob, policy_gradient_surrogate
 from sb3_meta.maml.policies import MlpPolicy
 from sb3_meta.ml3 import LearnedLoss, MetaLossTrainer, PolicyLoss, RegressionLoss, RegressionProblem, sine_task
+from sb3_meta.ml3.experiments import policy_experiment, shaping_experiment, sine_experiment
 from sb3_meta.ml3.policy import PolicyLossProblem, fit_policy
 from sb3_meta.ml3.regression import mlp
 from sb3_meta.ml3.shaping import FrequencyProblem, loss_landscape
@@ -200,3 +203,44 @@ def test_policy_meta_training_and_fit_policy(tmp_path):
         fit_policy(nn.Linear(2, 2), env, loss, steps=1)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="steps must be a positive integer"):
         fit_policy(policy, env, loss, steps=0)
+
+
+def test_policy_helpers_match_torch():
+    mean, log_std, actions = th.randn(3, 5, 2), th.randn(3, 1, 2), th.randn(3, 5, 2)
+    expected = th.distributions.Normal(mean, log_std.exp()).log_prob(actions).sum(-1)
+    assert th.allclose(gaussian_log_prob(mean, log_std, actions), expected, atol=1e-5)
+    log_prob, advantages = th.randn(3, 5), th.randn(3, 5)
+    mask = th.tensor([[1.0] * 5, [1.0, 1.0, 0.0, 0.0, 0.0], [0.0] * 5])
+    per_task = policy_gradient_surrogate(log_prob, advantages, mask)
+    assert per_task.shape == (3,) and per_task[2] == 0
+    assert per_task[1].item() == pytest.approx(-(log_prob[1, :2] * advantages[1, :2]).mean().item(), rel=1e-6)
+    assert policy_gradient_surrogate(log_prob[0], advantages[0], mask[0]).item() == pytest.approx(per_task[0].item())
+    env = sb3_meta.Navigation2DEnv(n_envs=1, seed=0)
+    policy = MlpPolicy(env.observation_space, env.action_space, lambda _: 0.0, net_arch=[4, 3])
+    named = dict(policy.named_parameters())
+    modules = actor_modules(policy)
+    assert [prefix for prefix, _ in modules][-1] == "action_net"
+    assert all(named[f"{prefix}.weight"] is module.weight for prefix, module in modules if isinstance(module, nn.Linear))
+
+
+def test_paper_experiments_are_separate_and_run_small():
+    for name in ("sine_experiment", "shaping_experiment", "policy_experiment"):
+        assert name not in sb3_meta.ml3.__all__ and not hasattr(sb3_meta.ml3, name)
+    sine = sine_experiment(meta_iterations=3, test_steps=3, n_test_tasks=2, loss_hidden_sizes=[4])
+    assert len(sine["ml3"]) == len(sine["mse"]) == 2 and len(sine["ml3_curve"]) == 4 and len(sine["meta_train_loss"]) == 3
+    shaping = shaping_experiment(meta_iterations=2, inner_steps=2, test_steps=3, n_test_tasks=3, n_points=10)
+    assert set(shaping["success"]) == {"mse", "ml3_mse", "ml3_shaped"} and len(shaping["final_error"]["mse"]) == 3
+    result = policy_experiment(
+        meta_iterations=1,
+        inner_steps=1,
+        episodes_per_step=2,
+        n_train_tasks=2,
+        n_test_tasks=1,
+        ml3_steps=1,
+        task_loss_steps=1,
+        max_episode_steps=5,
+        net_arch=(4,),
+        test_architectures=[(3,)],
+    )
+    assert len(result["ml3"]) == len(result["task_loss"]) == len(result["architectures"][(3,)]) == 1
+    assert result["architectures"][(4,)] is result["ml3"] and len(result["ml3"][0].returns) == 2

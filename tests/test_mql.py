@@ -1,5 +1,7 @@
 """MQL: history windows, propensity/ESS, tasks per episode, save/load, seeding, adaptation, bad input."""
 
+import copy
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -213,7 +215,7 @@ def test_save_load_round_trip(trained, tmp_path):
     assert_same_parameters(parameters(trained), parameters(loaded))
     assert str(trained.actor.optimizer.state_dict()) == str(loaded.actor.optimizer.state_dict())
 
-    adapted = trained.adapt()
+    adapted = trained.adapt().model
     adapted.save(tmp_path / "adapted")
     loaded_adapted = MQL.load(tmp_path / "adapted", env=trained.env)
     assert loaded_adapted.is_adapted
@@ -239,7 +241,8 @@ def test_adaptation_leaves_meta_model_untouched(trained):
     before = parameters(trained)
     optimizer_state = str(trained.critic.optimizer.state_dict())
     size, n_updates = trained.replay_buffer.size(), trained._n_updates
-    adapted = trained.adapt(task=trained.env.sample_tasks(1, split="test", seed=0)[0])
+    policy = trained.adapt(task=trained.env.sample_tasks(1, split="test", seed=0)[0])
+    adapted = policy.model
     assert_same_parameters(before, parameters(trained))
     assert str(trained.critic.optimizer.state_dict()) == optimizer_state
     assert trained.replay_buffer.size() == size and trained._n_updates == n_updates
@@ -256,11 +259,10 @@ def test_adaptation_leaves_meta_model_untouched(trained):
 
 
 def test_fixed_proximal_coefficient(trained):
-    trained.proximal_coef = 0.5
-    try:
-        assert trained.adapt().adaptation_info["proximal_coef"] == 0.5
-    finally:
-        trained.proximal_coef = None
+    model = copy.copy(trained)  # the module-scoped model stays as it is
+    model.proximal_coef = 0.5
+    assert model.adapt().model.adaptation_info["proximal_coef"] == 0.5
+    assert trained.proximal_coef is None
 
 
 def test_evaluate_adaptation_and_callback(trained):
@@ -270,13 +272,15 @@ def test_evaluate_adaptation_and_callback(trained):
     callback = MetaEvalCallback(n_tasks=2, adapt_steps=(0, 1), eval_freq=1000, verbose=0)
     td3_context.learn(60, callback=callback)
     assert len(callback.results) == 2
-    assert td3_context.adapt() is td3_context
+    assert td3_context.adapt().model is td3_context
 
 
 def test_plain_td3_anchor_without_context():
     model = navigation_model(use_context=False).learn(60)
     assert model.actor.context_encoder is None and model.replay_buffer.history_length == 0
-    assert model.adapt().is_adapted  # propensity on observations
+    adapted = model.adapt().model  # propensity on observations
+    assert adapted.adaptation_info["n_new_transitions"] > 0
+    assert not all(th.equal(v, parameters(adapted)[k]) for k, v in parameters(model).items())
 
 
 # Bad input

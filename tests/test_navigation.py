@@ -124,3 +124,15 @@ def test_native_vec_env_is_much_faster():
     native = steps_per_second(Navigation2DVecEnv(n_envs))
     dummy = steps_per_second(DummyVecEnv([Navigation2D for _ in range(n_envs)]))
     assert native > 5 * dummy  # the benchmark measures ~30x; the test keeps a margin for a busy machine
+
+
+def test_the_family_declares_its_native_vec_env():
+    from sb3_meta.maml.base import _default_n_envs
+    from sb3_meta.vec_env import make_meta_vec_env, native_vec_env
+
+    assert Navigation2D.native_vec_env is Navigation2DVecEnv
+    assert native_vec_env("sb3_meta/Navigation2D-v0") is Navigation2DVecEnv
+    assert native_vec_env("sb3_meta/HalfCheetahDir-v0") is None and native_vec_env("sb3_meta/Nope-v0") is None
+    assert isinstance(make_meta_vec_env("sb3_meta/Navigation2D-v0", n_envs=3).venv, Navigation2DVecEnv)
+    assert isinstance(make_meta_vec_env("sb3_meta/Navigation2D-v0", n_envs=3, vec_env_cls=DummyVecEnv).venv, DummyVecEnv)
+    assert _default_n_envs("sb3_meta/Navigation2D-v0", 40) == 40 and _default_n_envs("sb3_meta/AntDir-v0", 40) == 1

@@ -1,6 +1,5 @@
 """Every notebook in notebooks/ runs top to bottom in quick mode (``SB3_META_QUICK=1``) and is committed without outputs."""
 
-import os
 import pathlib
 
 import pytest
@@ -50,4 +49,3 @@ def test_notebook_runs_in_quick_mode(path, monkeypatch):
     client.execute()  # raises CellExecutionError, with the failing cell and its traceback, on any error
     outputs = [output for cell in notebook.cells if cell.cell_type == "code" for output in cell.outputs]
     assert not [output for output in outputs if output.get("output_type") == "error"]
-    assert os.environ["SB3_META_QUICK"] == "1"

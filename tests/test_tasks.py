@@ -1,8 +1,16 @@
+import ast
+import inspect
+import pathlib
 import pickle
 
+import gymnasium as gym
 import numpy as np
 import pytest
+from stable_baselines3.common.vec_env import DummyVecEnv
 
+import sb3_meta
+import sb3_meta.envs
+import sb3_meta.vec_env
 from sb3_meta.common.tasks import (
     ContinuousTaskDistribution,
     DirectionTask,
@@ -13,7 +21,12 @@ from sb3_meta.common.tasks import (
     check_split,
     is_meta_env,
 )
+from sb3_meta.envs import constructors as legacy_constructors
+from sb3_meta.envs import register_task_family
 from sb3_meta.envs.navigation import Navigation2D, navigation_task_distribution
+from sb3_meta.envs.registration import constructor, constructors, task_families
+from sb3_meta.vec_env import make_meta_vec_env
+from sb3_meta.vec_env.make import _EnvFactory
 
 
 @pytest.mark.parametrize(
@@ -89,3 +102,77 @@ def test_wrong_family_is_rejected():
 def test_protocol():
     assert is_meta_env(Navigation2D())
     assert not is_meta_env(object())
+
+
+# --------------------------------------------------------------------------------------------------------------------
+# The task-family registry and the constructors made from it
+# --------------------------------------------------------------------------------------------------------------------
+
+
+def test_every_registered_family_has_an_exported_documented_constructor():
+    made = constructors()
+    assert set(made) == {family.constructor_name for family in task_families()}
+    assert {"Navigation2DEnv", "HalfCheetahDirEnv", "PointMazeGoalEnv", "ML1Env", "MT1Env", "ML10Env"} <= set(made)
+    for family in task_families():
+        if not family.env_id.startswith("sb3_meta/"):
+            continue  # a family another test registered
+        name = family.constructor_name
+        assert name in sb3_meta.__all__ and name in sb3_meta.envs.__all__ and name in dir(sb3_meta)
+        assert getattr(sb3_meta, name) is getattr(sb3_meta.envs, name) is getattr(legacy_constructors, name) is made[name]
+        assert all(env_id in gym.registry for env_id in family.env_ids())
+        documented = family.env_id.replace("{task_name}", "<task_name>")
+        assert made[name].__name__ == name and documented in made[name].__doc__
+        parameters = list(inspect.signature(made[name]).parameters.values())
+        names = [p.name for p in parameters]
+        assert names == (["task_name"] if family.task_names else []) + ["split", "n_envs", "seed", "vec_env_cls", "kwargs"]
+        defaults = [p.default for p in parameters if p.name in ("split", "n_envs", "seed", "vec_env_cls")]
+        assert defaults == ["train", 1, None, None]
+        assert pickle.loads(pickle.dumps(made[name])) is made[name]
+    # ML1Env and MT1Env are one implementation
+    assert sb3_meta.ML1Env.__code__ is sb3_meta.MT1Env.__code__
+    with pytest.raises(AttributeError, match="no attribute 'NoSuchEnv'"):
+        sb3_meta.NoSuchEnv  # noqa: B018
+
+
+def test_register_task_family_names_and_bad_input():
+    made = register_task_family("test_registry/Point-v3", Navigation2D, max_episode_steps=7)
+    assert made.__name__ == "PointEnv" and constructor("PointEnv") is made
+    assert not hasattr(sb3_meta, "PointEnv") and "PointEnv" not in sb3_meta.envs.__all__  # sb3_meta exports its own
+    assert gym.spec("test_registry/Point-v3").entry_point is Navigation2D
+    env = made(n_envs=2, seed=0, vec_env_cls=None)
+    assert env.num_envs == 2  # Navigation2D's native VecEnv, found through the class
+    entry_point = "sb3_meta.envs.navigation:Navigation2D"
+    named = register_task_family("test_registry/Named-{task_name}", entry_point, task_names=("a", "b"), task_label="toy task")
+    assert named.__name__ == "NamedEnv"
+    with pytest.raises(ValueError, match="Unknown toy task 'c': accepted names are a, b"):
+        named("c")
+    with pytest.raises(ValueError, match="task_names"):
+        register_task_family("test_registry/Broken-{task_name}", Navigation2D)
+    with pytest.raises(ValueError, match="taken by 'test_registry/Point-v3'"):
+        register_task_family("test_registry_other/Point-v0", Navigation2D)
+    with pytest.raises(ValueError, match="valid constructor name"):
+        register_task_family("test_registry/my-point-v0", Navigation2D)
+    with pytest.raises(KeyError, match="known ones are"):
+        constructor("NoSuchEnv")
+
+
+def test_sub_envs_are_made_from_the_spec_without_the_registry():
+    register_task_family("test_registry/Unregistered-v0", "sb3_meta.envs.navigation:Navigation2D")
+    env = make_meta_vec_env("test_registry/Unregistered-v0", n_envs=1, vec_env_cls=DummyVecEnv)
+    assert isinstance(env.venv, DummyVecEnv) and isinstance(env.venv.envs[0].unwrapped, Navigation2D)
+    blob = pickle.dumps(_EnvFactory(gym.spec("test_registry/Unregistered-v0"), {"max_episode_steps": 5}))
+    del gym.registry["test_registry/Unregistered-v0"]  # a bare SubprocVecEnv worker knows no sb3_meta id
+    made = pickle.loads(blob)()
+    assert made.unwrapped.max_episode_steps == 5 and is_meta_env(made.unwrapped)
+
+
+def test_the_vec_env_layer_imports_no_task_family():
+    for path in pathlib.Path(sb3_meta.vec_env.__file__).parent.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                names = [node.module or ""]
+            elif isinstance(node, ast.Import):
+                names = [alias.name for alias in node.names]
+            else:
+                continue
+            assert not any(name.startswith("sb3_meta.envs") for name in names), f"{path.name} imports {names}"

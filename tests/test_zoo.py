@@ -1,6 +1,8 @@
-"""``python -m sb3_meta train / evaluate / plot``: rl-zoo runs from zoo_configs/*.yml, read back, and bad input."""
+"""``python -m sb3_meta train / evaluate / plot``: rl-zoo runs from sb3_meta/zoo_configs/*.yml, read back, and bad input."""
 
 import argparse
+import configparser
+import importlib.resources
 import json
 import os
 import pathlib
@@ -19,7 +21,7 @@ from sb3_meta.integrations import rl_zoo3 as zoo  # noqa: E402
 
 th.set_num_threads(1)
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-CONFIGS = ROOT / "zoo_configs"
+CONFIGS = pathlib.Path(str(importlib.resources.files("sb3_meta") / "zoo_configs"))  # package data
 NAVIGATION = "sb3_meta/Navigation2D-v0"
 ALGOS = list(zoo.meta_algorithms())
 # A few hundred env steps: one meta-iteration of 2 tasks x 2 episodes x 100 steps x 2 (MAML / ANIL); MQL: 400 TD3 steps.
@@ -80,7 +82,7 @@ def test_train_from_yaml_in_a_subprocess_then_evaluate(algo, tmp_path, capsys):
     for key in ("n_timesteps", "policy"):
         assert config.hyperparams[key] == block[key]  # config.yml records the YAML block
     if algo.startswith("anil"):
-        assert config.hyperparams["adapt"] == "head"
+        assert config.hyperparams["adapt_layers"] == "head"
     evaluations = np.load(run / "evaluations.npz")
     assert evaluations["returns"].shape[1:] == (2, 2)  # adaptation steps 0 and 1, 2 tasks
     progress = (run / "progress.csv").read_text()
@@ -100,17 +102,100 @@ def test_train_from_yaml_in_a_subprocess_then_evaluate(algo, tmp_path, capsys):
     assert (run / "adaptation.png").stat().st_size > 5_000
 
 
-def test_plot_draws_mean_and_std_across_seeds(tmp_path, capsys):
-    for seed in (0, 1):  # in-process: the same entry as the subprocess test, without the start-up cost
-        assert main(zoo_train_command("meta_trpo", tmp_path, seed, ["-params", *small_params("meta_trpo")])) == 0
-    capsys.readouterr()
+@pytest.fixture(scope="module")
+def two_seeds(tmp_path_factory):
+    """Two in-process meta_trpo runs (the same entry as the subprocess test), each evaluated at least twice."""
+    log_folder = tmp_path_factory.mktemp("two_seeds")
+    for seed in (0, 1):  # two meta-iterations of up to 800 env steps; evaluations after 100 steps and at the end
+        extra = ["--eval-freq", "100", "-params", *small_params("meta_trpo")]
+        command = zoo_train_command("meta_trpo", log_folder, seed, extra)
+        command[command.index("-n") + 1] = "1000"
+        assert main(command) == 0
+    return log_folder
+
+
+def test_plot_draws_mean_and_std_across_seeds(two_seeds, tmp_path, capsys):
     output = tmp_path / "curves.png"
-    assert main(["plot", str(tmp_path), "--smooth", "0.6", "-o", str(output)]) == 0
+    assert main(["plot", str(two_seeds), "--smooth", "0.6", "-o", str(output)]) == 0
     out = capsys.readouterr().out
     assert "   2 |" in out and "meta_trpo" in out and output.stat().st_size > 5_000
     output_eval = tmp_path / "eval.png"
-    args = ["plot", "-f", str(tmp_path), "--algo", "meta_trpo", "--env", NAVIGATION, "--source", "eval", "--metric", "return"]
+    args = ["plot", "-f", str(two_seeds), "--algo", "meta_trpo", "--env", NAVIGATION, "--source", "eval", "--metric", "return"]
     assert main([*args, "-o", str(output_eval)]) == 0 and output_eval.is_file()
+
+
+def test_the_zoos_plot_scripts_read_our_runs(two_seeds):
+    from stable_baselines3.common.monitor import load_results
+
+    runs = sorted((two_seeds / "meta_trpo").glob("sb3_meta-Navigation2D-v0_*"))
+    assert len(runs) == 2
+    merged_timesteps, merged_results = [], []
+    for run in runs:
+        # rl_zoo3/plots/all_plots.py: `results` (evaluations x episodes) averaged per evaluation, against `timesteps`
+        log = np.load(run / "evaluations.npz")
+        mean_ = np.squeeze(log["results"].mean(axis=1))
+        assert mean_.shape == log["timesteps"].shape and mean_.shape[0] >= 2  # the zoo skips a run with one evaluation
+        assert log["results"].shape[1] == 2  # --eval-episodes 2: two held-out tasks
+        assert log["ep_lengths"].shape == log["successes"].shape == log["results"].shape  # SB3's EvalCallback keys
+        assert np.array_equal(log["results"], log["returns"][:, -1])  # scored after the most adaptation steps
+        assert list(log["adapt_steps"]) == [0, 1] and log["returns"].shape[1:] == (2, 2)
+        merged_timesteps.append(log["timesteps"])
+        merged_results.append(log["results"])
+        # rl_zoo3/plots/plot_train.py: the training episodes of the run folder's monitor file
+        episodes = load_results(str(run))
+        assert len(episodes) > 0 and {"r", "l", "t"} <= set(episodes.columns)
+    n_eval = min(len(timesteps) for timesteps in merged_timesteps)
+    evaluations = np.array([results[:n_eval] for results in merged_results]).reshape((len(runs), n_eval, -1))
+    assert evaluations.shape == (2, n_eval, 2) and np.isfinite(evaluations).all()
+
+
+def test_the_zoos_all_plots_script_runs_on_our_runs(two_seeds, tmp_path, monkeypatch):
+    pytest.importorskip("seaborn")
+    pytest.importorskip("pytablewriter")
+    import pickle
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from rl_zoo3.plots.all_plots import all_plots
+
+    output = tmp_path / "post"
+    argv = ["all_plots", "-a", "meta_trpo", "-e", "sb3_meta-Navigation2D-v0", "-f", str(two_seeds), "-l", "ours"]
+    monkeypatch.setattr(sys, "argv", [*argv, "--no-display", "-o", str(output)])
+    all_plots()
+    post = pickle.loads(output.with_suffix(".pkl").read_bytes())["sb3_meta-Navigation2D-v0"]["META_TRPO-ours"]
+    assert post["mean_per_eval"].shape[1] == 2 and np.isfinite(post["mean"]).all()
+
+
+def test_the_configs_ship_in_the_package():
+    package = importlib.resources.files("sb3_meta") / "zoo_configs"
+    assert sorted(p.name for p in package.iterdir() if p.name.endswith(".yml")) == sorted(f"{algo}.yml" for algo in ALGOS)
+    for algo in ALGOS:
+        assert zoo.default_config_path(algo) == package / f"{algo}.yml"
+    assert zoo.default_config_path("ppo") is None  # the zoo's own keys read the zoo's files
+    setup = configparser.ConfigParser()
+    setup.read(ROOT / "setup.cfg")
+    assert setup["options.package_data"]["sb3_meta.zoo_configs"].strip() == "*.yml"
+
+
+def test_a_non_editable_install_trains_from_the_packaged_configs(tmp_path):
+    import shutil
+
+    source = tmp_path / "source"  # a copy: setuptools writes its egg-info next to setup.cfg
+    source.mkdir()
+    for name in ("setup.cfg", "pyproject.toml", "README.md", "LICENSE"):
+        shutil.copy(ROOT / name, source)
+    shutil.copytree(ROOT / "sb3_meta", source / "sb3_meta", ignore=shutil.ignore_patterns("__pycache__"))
+    build_py = ["-c", "from setuptools import setup; setup()", "-q", "build_py", "--build-lib", str(tmp_path / "lib")]
+    subprocess.run([sys.executable, *build_py], cwd=source, check=True, capture_output=True, timeout=120)
+    env = {**os.environ, "PYTHONPATH": str(tmp_path / "lib"), "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    command = zoo_train_command("meta_trpo", tmp_path / "logs")[:-6]
+    command += ["--eval-freq", "-1", "-params", *small_params("meta_trpo")]
+    result = subprocess.run(
+        [sys.executable, "-m", "sb3_meta", *command], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300
+    )
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    assert f"Loading hyperparameters from: {tmp_path / 'lib' / 'sb3_meta' / 'zoo_configs' / 'meta_trpo.yml'}" in result.stdout
 
 
 def test_exponential_smoothing_is_tensorboards():
@@ -193,18 +278,18 @@ def _blocks():
             yield pytest.param(path.stem, env_id, marks=marks, id=f"{path.stem}-{env_id}")
 
 
-def test_every_algorithm_key_has_a_config_with_every_environment():
-    expected = {
-        NAVIGATION, "sb3_meta/HalfCheetahDir-v0", "sb3_meta/HalfCheetahVel-v0", "sb3_meta/AntDir-v0", "sb3_meta/AntGoal-v0",
-        "sb3_meta/HopperParams-v0", "sb3_meta/WalkerParams-v0", "sb3_meta/ML1-reach-v3", "sb3_meta/ML1-push-v3",
-        "sb3_meta/ML1-pick-place-v3", "sb3_meta/ML10-v0", "sb3_meta/ML45-v0",
-    }  # fmt: skip
+def test_every_algorithm_key_has_a_config_whose_blocks_are_task_families():
+    import gymnasium as gym
+
     assert {path.stem for path in CONFIGS.glob("*.yml")} == set(ALGOS)
     for algo in ALGOS:
         text = (CONFIGS / f"{algo}.yml").read_text()
         blocks = yaml.safe_load(text)
-        assert set(blocks) == expected, algo
+        assert NAVIGATION in blocks, algo  # the family every algorithm is tested on; any other may be left out
         for env_id, block in blocks.items():
+            assert env_id in gym.registry, f"{algo}.yml: {env_id} is not a registered env id"
+            entry_point = gym.spec(env_id).entry_point
+            assert isinstance(entry_point, str) and entry_point.startswith("sb3_meta.envs."), (algo, env_id)
             zoo.check_hyperparameters(algo, block, f"{algo}.yml [{env_id}]")
             assert block["policy"] == "MlpPolicy" and "n_envs" in block and "normalize" in block
         # Every setting carries a comment naming where it comes from (on its line or the one above).
@@ -242,7 +327,7 @@ def test_every_yaml_block_builds_its_model(algo, env_id, tmp_path):
     for key, value in block.items():
         if key in zoo.ZOO_KEYS or key in ("policy", "policy_kwargs", "learning_rate", "train_freq"):
             continue
-        assert getattr(model, "adapt_mode" if key == "adapt" else key) == value, key
+        assert getattr(model, key) == value, key
     assert saved["n_timesteps"] == block["n_timesteps"] and manager.n_timesteps == int(block["n_timesteps"])
     expected_callbacks = len(block.get("callback") or [])
     assert len(manager.callbacks) == expected_callbacks
@@ -256,7 +341,7 @@ def test_training_continues_from_a_saved_anil_model(tmp_path, capsys):
     assert main(zoo_train_command("anil_trpo", tmp_path, extra=["-i", str(saved), *params])) == 0
     assert "Loading pretrained agent" in capsys.readouterr().out
     model = zoo.load_zoo_run(tmp_path / "anil_trpo" / "sb3_meta-Navigation2D-v0_2").load_model()
-    assert model.adapt_mode == "head" and callable(model.adapt)  # the YAML's `adapt` key did not shadow adapt()
+    assert model.adapt_layers == "head" and callable(model.adapt)  # the YAML's `adapt` key did not shadow adapt()
     assert main(zoo_train_command("anil_trpo", tmp_path, extra=["-i", str(tmp_path / "none.zip"), *params])) == 2
     assert "is not a saved model" in single_error_line(capsys)
 

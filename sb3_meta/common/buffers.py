@@ -1,42 +1,18 @@
-"""Complete episodes per task: collected on a TaskVecEnv, and batched (padded to ``(T, E, H)``) for the MAML losses."""
+"""Episodes of many tasks batched (padded to ``(T, E, H)``) for the MAML losses; the episodes come from
+:func:`~sb3_meta.common.collection.collect_episodes`."""
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch as th
-from gymnasium import spaces
 
-from sb3_meta.common.checks import check_count
+from sb3_meta.common.collection import Episode, collect_episodes
 from sb3_meta.common.maml.baselines import discounted_returns, fit_linear_baseline, gae_advantages
-from sb3_meta.vec_env.task_vec_env import get_task_vec_env
 
-if TYPE_CHECKING:
-    from stable_baselines3.common.vec_env import VecEnv
-
-__all__ = ["Episode", "EpisodeBatch", "collect_episodes"]
-
-
-@dataclass
-class Episode:
-    """One complete episode: ``observations (L, d)``, ``actions (L, A)`` or ``(L,)``, ``rewards (L,)``, ``success``.
-
-    ``raw_return`` is the episode's return as the TaskVecEnv recorded it, below any ``VecNormalize``
-    (``None``: the sum of ``rewards``).
-    """
-
-    observations: np.ndarray
-    actions: np.ndarray
-    rewards: np.ndarray
-    success: bool
-    raw_return: float | None = None
-
-    def __len__(self) -> int:
-        return len(self.rewards)
+__all__ = ["Episode", "EpisodeBatch", "collect_episodes"]  # Episode and the collector re-exported from collection
 
 
 @dataclass
@@ -165,114 +141,3 @@ class EpisodeBatch:
             advantages = (advantages - mean) / (std + 1e-8) * self.mask
         self.advantages = advantages
         return self
-
-
-Actor = Callable[[np.ndarray], np.ndarray]
-
-
-def collect_episodes(
-    env: VecEnv,
-    tasks: Sequence[Any],
-    n_episodes: int | None,
-    make_actor: Callable[[np.ndarray], Actor],
-    on_step: Callable[[np.ndarray, list[dict[str, Any]]], bool] | None = None,
-    batch_timesteps: int | None = None,
-) -> tuple[list[list[Episode]], float] | None:
-    """Collect complete episodes of every task on a :class:`~sb3_meta.vec_env.TaskVecEnv`.
-
-    Sub-envs are shared out among the tasks in rounds (all tasks in one round when ``env`` has at
-    least one sub-env per task). Two ways to say how much to collect:
-
-    - ``n_episodes`` complete episodes per task: a task with ``k`` sub-envs takes the first
-      ``ceil(n_episodes / k)`` episodes of each, in sub-env order, so that short episodes are not
-      over-represented;
-    - ``batch_timesteps`` per task (MAML's sampler, Table 4 of its paper): each of a task's ``k``
-      sub-envs runs ``ceil(batch_timesteps / k)`` steps; every episode completed within them is
-      kept, the unfinished tail is dropped. Short (successful) episodes count more often, as in
-      MAML's evaluation.
-
-    :param env: the TaskVecEnv (or a wrapper of one, e.g. ``VecNormalize``)
-    :param tasks: the tasks
-    :param n_episodes: complete episodes per task (``None`` with ``batch_timesteps``)
-    :param make_actor: ``make_actor(assignment)`` is called once per round, ``assignment[j]`` being the index
-        of the task sub-env ``j`` runs; it returns ``act(observations (n_envs, d)) -> actions (n_envs, ...)``,
-        the actions as they are stored (Box actions are clipped to the action space for the env only)
-    :param on_step: ``on_step(dones, infos)`` after every env step; returning False stops collection
-    :param batch_timesteps: timesteps per task instead of ``n_episodes``
-    :return: ``episodes[task][episode]`` and the seconds spent in ``env.step``; ``None`` if ``on_step`` stopped
-    """
-    if (n_episodes is None) == (batch_timesteps is None):
-        raise ValueError("collect_episodes takes either n_episodes or batch_timesteps.")
-    if n_episodes is not None:
-        check_count("n_episodes", n_episodes)
-    if batch_timesteps is not None:
-        check_count("batch_timesteps", batch_timesteps)
-    if len(tasks) == 0:
-        raise ValueError("collect_episodes needs at least one task.")
-    task_env = get_task_vec_env(env)  # env itself, or the TaskVecEnv below a VecNormalize
-    n_envs = env.num_envs
-    space = env.action_space
-    bounds = (space.low, space.high) if isinstance(space, spaces.Box) else None
-    episodes: list[list[Episode]] = [[] for _ in tasks]
-    env_time = 0.0
-    for first in range(0, len(tasks), n_envs):
-        round_tasks = list(range(first, min(first + n_envs, len(tasks))))
-        assignment = np.array([round_tasks[j % len(round_tasks)] for j in range(n_envs)])
-        envs_of = {i: np.flatnonzero(assignment == i) for i in round_tasks}
-        # quota: episodes per sub-env; budget: steps per sub-env (MAML's fixed-timestep batches)
-        quota = np.full(n_envs, np.iinfo(np.int64).max, dtype=np.int64)
-        budget = np.full(n_envs, np.iinfo(np.int64).max, dtype=np.int64)
-        for envs in envs_of.values():
-            if n_episodes is not None:
-                quota[envs] = -(-n_episodes // len(envs))
-            else:
-                budget[envs] = -(-int(batch_timesteps) // len(envs))  # type: ignore[arg-type]
-        task_env.set_tasks([tasks[i] for i in assignment])
-        obs = env.reset()
-        task_env.pop_episodes()
-        act = make_actor(assignment)
-        per_env: list[list[Episode]] = [[] for _ in range(n_envs)]
-        step_obs: list[np.ndarray] = []
-        step_actions: list[np.ndarray] = []
-        step_rewards: list[np.ndarray] = []
-        episode_start = np.zeros(n_envs, dtype=np.int64)
-        finished = np.zeros(n_envs, dtype=bool)
-        t = 0
-        while not finished.all():
-            actions = act(obs)  # type: ignore[arg-type]
-            start_time = time.perf_counter()
-            new_obs, rewards, dones, infos = env.step(actions if bounds is None else np.clip(actions, *bounds))
-            env_time += time.perf_counter() - start_time
-            step_obs.append(obs)  # type: ignore[arg-type]
-            step_actions.append(actions)
-            step_rewards.append(rewards)
-            t += 1
-            if on_step is not None and not on_step(dones, infos):
-                return None
-            for record in task_env.pop_episodes():  # the TaskVecEnv's records of the episodes that just ended
-                j = record.env_index
-                if not finished[j]:
-                    start = episode_start[j]
-                    per_env[j].append(
-                        Episode(
-                            np.stack([o[j] for o in step_obs[start:t]]),
-                            np.stack([a[j] for a in step_actions[start:t]]),
-                            np.array([r[j] for r in step_rewards[start:t]], dtype=np.float32),
-                            record.success,
-                            record.episode_return,
-                        )
-                    )
-                    finished[j] = len(per_env[j]) >= quota[j]
-                episode_start[j] = t
-            finished |= t >= budget
-            obs = new_obs
-        for i, envs in envs_of.items():
-            rounds = max(len(per_env[j]) for j in envs)
-            ordered = [per_env[j][r] for r in range(rounds) for j in envs if r < len(per_env[j])]
-            episodes[i] = ordered if n_episodes is None else ordered[:n_episodes]
-            if not episodes[i]:
-                raise ValueError(
-                    f"batch_timesteps={batch_timesteps} is too small: no episode of task {tasks[i]!r} ended within "
-                    f"{budget[envs[0]]} steps on each of its {len(envs)} sub-envs. Give at least one horizon per sub-env."
-                )
-    return episodes, env_time

@@ -11,7 +11,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize, sync_envs_normalization, unwrap_vec_wrapper
 
+from sb3_meta.common.buffers import EpisodeBatch
 from sb3_meta.common.checks import check_count
+from sb3_meta.common.meta_learner import MetaLearner, run_meta_test
 from sb3_meta.vec_env import TaskVecEnv, get_task_vec_env
 
 if TYPE_CHECKING:
@@ -30,7 +32,8 @@ class AdaptationResult:
     ``protocol`` says how episodes were collected: ``"episodes"`` (``episodes_per_task`` complete
     episodes per task and step) or ``"batch_timesteps"`` (MAML's Table 4 protocol: every path that
     ended within ``batch_timesteps`` timesteps per task and step; ``episodes_per_task`` is then the
-    mean number of paths per task). ``step_sizes`` holds the step size of each inner step.
+    mean number of paths per task). ``step_sizes`` holds the step size of each inner step, ``lengths[k]`` the mean
+    episode length of each task after ``k`` steps.
     """
 
     adapt_steps: tuple[int, ...]
@@ -42,6 +45,7 @@ class AdaptationResult:
     protocol: str = "episodes"
     batch_timesteps: int | None = None
     step_sizes: list[float] | None = None
+    lengths: dict[int, np.ndarray] | None = None
 
     def mean_return(self, steps: int) -> float:
         """Mean over tasks of the return after ``steps`` adaptation steps."""
@@ -128,12 +132,14 @@ def evaluate_adaptation(
 ) -> AdaptationResult:
     """Meta-test ``model`` on held-out tasks: return and success before adaptation and after each inner step.
 
-    For each task, ``episodes_per_task`` episodes are collected with the meta-policy, the model
+    The meta-test protocol of :func:`~sb3_meta.common.meta_learner.run_meta_test`, the same for every learner:
+    for each task, ``episodes_per_task`` episodes are collected with the meta-policy, the model
     adapts on them, episodes are collected with the adapted policy, and so on, up to
-    ``max(adapt_steps)`` steps. All tasks are evaluated together, batched over the env's sub-envs.
-    The model's meta-parameters are not changed.
+    ``max(adapt_steps)`` steps. All tasks are evaluated together, batched over the env's sub-envs, by the
+    one collector (each of a task's sub-envs contributes its first episodes, so short episodes are not
+    over-represented). The model's meta-parameters are not changed.
 
-    :param model: a MetaTRPO / MetaPPO / MQL model (anything with ``sample_adaptation``)
+    :param model: a :class:`~sb3_meta.common.meta_learner.MetaLearner` (MetaTRPO, MetaPPO, MQL...)
     :param env: the task distribution (default: the model's env)
     :param split: the split to draw tasks from (``"test"`` for held-out tasks)
     :param n_tasks: how many tasks
@@ -148,7 +154,8 @@ def evaluate_adaptation(
     :param inner_lr: test-time step sizes, one per step, the last one repeating (default: the model's
         ``test_inner_lr``: α, then α/2, as MAML's evaluation)
 
-    Episodes are collected with the stochastic policy: the inner step needs sampled actions.
+    Episodes are collected as the learner's ``collect_deterministic`` says (MAML: sampled actions, which its
+    inner step needs; MQL: its deterministic actor).
     Returns are those the TaskVecEnv recorded, below any ``VecNormalize``; a ``VecNormalize``'s statistics are
     frozen while evaluating (and copied from the model's env first when ``env`` is another one), as in SB3's
     ``EvalCallback``.
@@ -168,22 +175,17 @@ def evaluate_adaptation(
         tasks = _draw_tasks(env, n_tasks, split, seed)
     elif len(tasks) == 0:
         raise ValueError("tasks is empty: give at least one task, or tasks=None to sample n_tasks of them.")
-    options: dict[str, Any] = {}
-    if batch_timesteps is not None:
-        options["batch_timesteps"] = batch_timesteps
-    if inner_lr is not None:
-        options["inner_lr"] = inner_lr
-    with frozen_normalization(env, model.get_env() if hasattr(model, "get_env") else None):
-        sampled = model.sample_adaptation(list(tasks), steps[-1], env=env, episodes=episodes_per_task, **options)
-    assert sampled is not None
-    batches, _ = sampled
+    _check_meta_learner(model)
+    with frozen_normalization(env, model.get_env()):
+        run = run_meta_test(model, env, list(tasks), steps[-1], episodes_per_task, batch_timesteps, inner_lr=inner_lr)
+    batches = [EpisodeBatch.from_episodes(round_episodes) for round_episodes in run.rounds]
     returns = {k: batches[k].task_returns().cpu().numpy() for k in steps}
     success = {k: batches[k].task_success().cpu().numpy() for k in steps}
     if batch_timesteps is None:
         episodes: float = episodes_per_task or model.episodes_per_task
     else:
         episodes = float(np.mean([batch.episodes_per_task().mean().item() for batch in batches]))
-    step_sizes = model.describe_step_sizes(steps[-1], inner_lr) if hasattr(model, "describe_step_sizes") else None
+    step_sizes = model.describe_step_sizes(steps[-1], inner_lr)
     return AdaptationResult(
         steps,
         list(tasks),
@@ -194,6 +196,7 @@ def evaluate_adaptation(
         protocol="episodes" if batch_timesteps is None else "batch_timesteps",
         batch_timesteps=batch_timesteps,
         step_sizes=step_sizes,
+        lengths={k: (batches[k].mask.sum((1, 2)) / batches[k].episodes_per_task()).cpu().numpy() for k in steps},
     )
 
 
@@ -216,6 +219,14 @@ def frozen_normalization(env: VecEnv, training_env: VecEnv | None = None) -> Ite
         yield
     finally:
         normalization.training = training
+
+
+def _check_meta_learner(model: Any) -> None:
+    if not isinstance(model, MetaLearner):
+        raise TypeError(
+            f"{type(model).__name__} is not a meta-learner: evaluate_adaptation needs a model implementing "
+            "sb3_meta.common.meta_learner.MetaLearner (MetaTRPO, MetaPPO, MQL...)."
+        )
 
 
 def _draw_tasks(env: Any, n_tasks: int, split: str, seed: int | None) -> list[Any]:

@@ -1,19 +1,20 @@
 """Goal-reaching task families where the goal is the hidden task (ML3's reaching experiments, Bechtle et al.).
 
 ==================  ==============================================  =====================================  ===============
-class               built on                                        task                                   task set
+class               subclass of                                     task                                   task set
 ==================  ==============================================  =====================================  ===============
-``ReacherGoal``     gymnasium ``ReacherEnv`` v5 (subclass)          :class:`GoalTask` (x, y), norm < 0.2    continuous
-``PointMazeGoal``   gymnasium-robotics ``PointMazeEnv`` (wrapper)   :class:`GoalTask` = a free cell's       finite (cells)
+``ReacherGoal``     gymnasium ``ReacherEnv`` v5                     :class:`GoalTask` (x, y), norm < 0.2    continuous
+``PointMazeGoal``   gymnasium-robotics ``PointMazeEnv``             :class:`GoalTask` = a free cell's       finite (cells)
                                                                     center (x, y)
 ``FetchReachGoal``  gymnasium-robotics ``MujocoFetchReachEnv``      :class:`GoalTask` (x, y, z) in          continuous
-                    (wrapper)                                       FetchReach's goal box
+                                                                    FetchReach's goal box
 ==================  ==============================================  =====================================  ===============
 
 In each family the desired goal is removed from the observation, so it must be inferred
 from rewards. The gymnasium-robotics families flatten the goal-env ``Dict`` observation to a
 ``Box``: ``[observation, achieved_goal]``. Tasks take effect at the next ``reset()``.
-The gymnasium-robotics families need ``pip install sb3_meta[robotics]``.
+Like every family, each class subclasses the env it builds on, so ``gym.make(id).unwrapped``
+is the meta-env itself. The gymnasium-robotics families need ``pip install sb3_meta[robotics]``.
 """
 
 from __future__ import annotations
@@ -26,8 +27,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from sb3_meta.common.tasks import ContinuousTaskDistribution, FiniteTaskDistribution, GoalTask, MetaEnvMixin
-from sb3_meta.envs.locomotion import (
+from sb3_meta.common.tasks import ContinuousTaskDistribution, FiniteTaskDistribution, GoalTask, TaskDistribution
+from sb3_meta.envs.mujoco_base import (
     MUJOCO_INSTALL_HINT,
     DiscGoalSampler,
     _check_goal_dim,
@@ -36,7 +37,7 @@ from sb3_meta.envs.locomotion import (
     _task_distribution,
 )
 
-__all__ = ["FetchReachGoal", "PointMazeGoal", "ReacherGoal", "import_gymnasium_robotics"]
+__all__ = ["BoxGoalSampler", "FetchReachGoal", "PointMazeGoal", "ReacherGoal", "import_gymnasium_robotics"]
 
 ROBOTICS_INSTALL_HINT = "pip install sb3_meta[robotics]"
 
@@ -44,6 +45,15 @@ try:
     from gymnasium.envs.mujoco.reacher_v5 import ReacherEnv
 except (ImportError, gym.error.DependencyNotInstalled) as _mujoco_error:  # pragma: no cover - exercised by a test
     ReacherEnv = _missing_dependency_base("mujoco", MUJOCO_INSTALL_HINT, _mujoco_error)  # type: ignore[misc,assignment]
+
+try:
+    from gymnasium_robotics.core import GoalEnv
+    from gymnasium_robotics.envs.fetch.reach import MujocoFetchReachEnv
+    from gymnasium_robotics.envs.maze.point_maze import PointMazeEnv
+except (ImportError, gym.error.DependencyNotInstalled) as _robotics_error:  # pragma: no cover - needs a bare install
+    GoalEnv = gym.Env  # type: ignore[misc,assignment]
+    PointMazeEnv = _missing_dependency_base("gymnasium-robotics", ROBOTICS_INSTALL_HINT, _robotics_error)  # type: ignore[misc,assignment]
+    MujocoFetchReachEnv = _missing_dependency_base("gymnasium-robotics", ROBOTICS_INSTALL_HINT, _robotics_error)  # type: ignore[misc,assignment]
 
 
 def import_gymnasium_robotics() -> Any:
@@ -138,49 +148,60 @@ class ReacherGoal(_MetaMujocoEnv, ReacherEnv):
 
 
 # --------------------------------------------------------------------------------------------------------------------
-# gymnasium-robotics wrappers
+# gymnasium-robotics families
 # --------------------------------------------------------------------------------------------------------------------
 
 
-class _GoalEnvWrapper(MetaEnvMixin, gym.Wrapper):
-    """Shared part of the gymnasium-robotics families: task handling and the flattened observation."""
+class _FlatGoalEnv(GoalEnv):
+    """gymnasium-robotics' ``GoalEnv`` without its ``reset`` check that the observation space is a ``Dict``.
 
+    The families below flatten the goal-env observation to a ``Box``. Listed after the package's env class
+    in their bases, this class comes between that class and ``GoalEnv`` in the method resolution order:
+    the package's ``reset`` chain ends in ``gym.Env.reset`` (which seeds ``np_random``) without the check.
+    """
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> Any:
+        return gym.Env.reset(self, seed=seed, options=options)
+
+
+class _RoboticsGoalEnv(_MetaMujocoEnv):
+    """Task handling and the flattened observation shared by the gymnasium-robotics families.
+
+    The task's goal is activated at ``reset()``; pickling goes through the package's ``EzPickle`` with this
+    family's constructor arguments and restores the task.
+    """
+
+    observation_space: Any
+    goal: np.ndarray  # the package's desired goal
     _goal: np.ndarray
     _goal_list: list[float]
 
-    def _setup(self, task_distribution: Any, goal_dim: int) -> None:
-        inner: Any = self.env.observation_space
+    def _setup_goal_tasks(self, task_distribution: TaskDistribution, goal_dim: int, init_kwargs: dict[str, Any]) -> None:
+        inner = self.observation_space  # the package's Dict space
         obs_dim = inner["observation"].shape[0] + inner["achieved_goal"].shape[0]
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(obs_dim,), dtype=np.float64)
         self._goal_dim = goal_dim
-        self._goal = np.zeros(goal_dim)
-        self.task_distribution = task_distribution
-        self._init_task()
-        self._goal = np.array(self._task.goal, dtype=np.float64)
-        self._goal_list = list(self._task.goal)
+        self._setup_tasks(task_distribution, init_kwargs)
 
-    def set_task(self, task: Any) -> None:
-        """Switch to ``task`` (a :class:`GoalTask` of this family); it takes effect from the next ``reset()``.
-
-        :param task: a task, e.g. one of :meth:`sample_tasks`
-        """
-        self.task_distribution.check_task(task)
+    def _validate_task(self, task: GoalTask) -> None:
         _check_goal_dim(task, self._goal_dim, type(self).__name__)
         self._validate_goal(task)
-        super().set_task(task)
 
     def _validate_goal(self, task: GoalTask) -> None:
         pass
 
-    @staticmethod
-    def _flatten(obs: dict[str, np.ndarray]) -> np.ndarray:
-        return np.concatenate((obs["observation"], obs["achieved_goal"]))
+    def _activate_task(self, task: GoalTask) -> None:
+        self._goal = np.array(task.goal, dtype=np.float64)
+        self._goal_list = list(task.goal)
+
+    def _goal_distance(self, achieved_goal: np.ndarray) -> float:
+        return math.dist(achieved_goal.tolist(), self._goal_list)
 
 
 _MAZE_NAMES = {"UMaze": "U_MAZE", "Open": "OPEN", "Medium": "MEDIUM_MAZE", "Large": "LARGE_MAZE"}
 
 
-class PointMazeGoal(_GoalEnvWrapper):
+class PointMazeGoal(_RoboticsGoalEnv, PointMazeEnv, _FlatGoalEnv):
     """PointMaze (gymnasium-robotics, dense reward) with the goal cell as the hidden task.
 
     Actions: gymnasium-robotics' force on the ball in [-1, 1]^2, passed through unchanged.
@@ -221,17 +242,22 @@ class PointMazeGoal(_GoalEnvWrapper):
     ) -> None:
         import_gymnasium_robotics()
         from gymnasium_robotics.envs.maze import maps
-        from gymnasium_robotics.envs.maze.point_maze import PointMazeEnv
 
+        init_kwargs = dict(
+            maze_map=maze_map,
+            reset_cell=reset_cell,
+            test_cells=test_cells,
+            reward_type=reward_type,
+            continuing_task=continuing_task,
+            **kwargs,
+        )
         if isinstance(maze_map, str):
             if maze_map not in _MAZE_NAMES:
                 raise ValueError(f"Unknown maze {maze_map!r}: accepted names are {list(_MAZE_NAMES)}, or pass a map.")
             maze_map = getattr(maps, _MAZE_NAMES[maze_map])
-        env = PointMazeEnv(
-            maze_map=maze_map, reward_type=reward_type, continuing_task=continuing_task, reset_target=False, **kwargs
+        PointMazeEnv.__init__(
+            self, maze_map=maze_map, reward_type=reward_type, continuing_task=continuing_task, reset_target=False, **kwargs
         )
-        super().__init__(env)
-        self.maze = env.maze
         rows = self.maze.maze_map
         free = [(i, j) for i, row in enumerate(rows) for j, cell in enumerate(row) if cell != 1]
         if len(free) < 2:
@@ -251,7 +277,7 @@ class PointMazeGoal(_GoalEnvWrapper):
         if not train or not test:
             raise ValueError(f"Both splits need goal cells; got train cells {train} and test cells {test}.")
         distribution = FiniteTaskDistribution([self.cell_task(c) for c in train], [self.cell_task(c) for c in test], GoalTask)
-        self._setup(distribution, goal_dim=2)
+        self._setup_goal_tasks(distribution, 2, init_kwargs)
 
     def _check_cell(self, cell: Sequence[int]) -> tuple[int, int]:
         i, j = (int(c) for c in cell)
@@ -282,33 +308,38 @@ class PointMazeGoal(_GoalEnvWrapper):
             raise ValueError(f"{task!r} is not in a free cell of the maze: {error}") from None
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
-        self._goal = np.array(self._task.goal, dtype=np.float64)
-        self._goal_list = list(self._task.goal)
+        self._activate_task(self._task)
         goal_cell = self.task_cell(self._task)
         reset_options = {**(options or {}), "goal_cell": np.array(goal_cell), "reset_cell": np.array(self.reset_cell)}
-        obs, info = self.env.reset(seed=seed, options=reset_options)
-        base: Any = self.env.unwrapped
-        base.goal = self._goal.copy()  # exactly the cell center: no goal noise within a task
-        base.update_target_site_pos()
-        info["goal_distance"] = math.dist(obs["achieved_goal"].tolist(), self._goal_list)
+        obs, info = super().reset(seed=seed, options=reset_options)
+        self.goal = self._goal.copy()  # exactly the cell center: no goal noise within a task
+        self.update_target_site_pos()
+        info["goal_distance"] = self._goal_distance(obs["achieved_goal"])
         info["success"] = info["goal_distance"] <= 0.45
         info["goal_cell"] = goal_cell
-        return self._flatten(obs), info
+        return np.concatenate((obs["observation"], obs["achieved_goal"])), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        info["goal_distance"] = math.dist(obs["achieved_goal"].tolist(), self._goal_list)
-        return np.concatenate((obs["observation"], obs["achieved_goal"])), reward, terminated, truncated, info
+        # PointMazeEnv.step without its Dict observation (the flat one is built directly: ~10% faster)
+        point_obs, _, _, _, info = self.point_env.step(action)
+        achieved_goal = point_obs[:2]
+        reward = self.compute_reward(achieved_goal, self.goal, info)
+        terminated = self.compute_terminated(achieved_goal, self.goal, info)
+        truncated = self.compute_truncated(achieved_goal, self.goal, info)
+        info["goal_distance"] = distance = self._goal_distance(achieved_goal)
+        info["success"] = distance <= 0.45
+        self.update_goal(achieved_goal)  # a no-op: the goal never moves (reset_target=False)
+        return np.concatenate((point_obs, achieved_goal)), reward, terminated, truncated, info
 
 
-class FetchReachGoal(_GoalEnvWrapper):
+class FetchReachGoal(_RoboticsGoalEnv, MujocoFetchReachEnv, _FlatGoalEnv):
     """FetchReach (gymnasium-robotics v4 bindings, dense reward) with the 3D goal as the hidden task.
 
     Actions: gymnasium-robotics' end-effector displacement and gripper command in [-1, 1]^4, passed through unchanged.
 
     Goals are uniform in the box FetchReach samples from: the initial gripper position
-    ``± target_range`` (0.15 m) per axis. At reset the sampled goal of FetchReach is replaced
-    by the task's. Reward: the package's dense ``-|gripper - goal|``.
+    ``± target_range`` (0.15 m) per axis. At reset the task's goal takes the place of the goal
+    FetchReach would sample. Reward: the package's dense ``-|gripper - goal|``.
 
     Observation (13): FetchReach's 10 ``observation`` entries (gripper position, finger
     joints, gripper and finger velocities) followed by the ``achieved_goal`` (gripper position);
@@ -331,31 +362,31 @@ class FetchReachGoal(_GoalEnvWrapper):
         **kwargs: Any,
     ) -> None:
         import_gymnasium_robotics()
-        from gymnasium_robotics.envs.fetch.reach import MujocoFetchReachEnv
-
-        env = MujocoFetchReachEnv(reward_type=reward_type, **kwargs)
-        super().__init__(env)
-        center = np.array(env.initial_gripper_xpos[:3], dtype=np.float64)
-        self.goal_low = center - env.target_range
-        self.goal_high = center + env.target_range
+        MujocoFetchReachEnv.__init__(self, reward_type=reward_type, **kwargs)
+        center = np.array(self.initial_gripper_xpos[:3], dtype=np.float64)
+        self.goal_low = center - self.target_range
+        self.goal_high = center + self.target_range
         distribution = ContinuousTaskDistribution(BoxGoalSampler(self.goal_low, self.goal_high), GoalTask)
-        self._setup(_task_distribution(distribution, n_train_tasks, n_test_tasks, task_seed), goal_dim=3)
+        init_kwargs = dict(
+            reward_type=reward_type, n_train_tasks=n_train_tasks, n_test_tasks=n_test_tasks, task_seed=task_seed, **kwargs
+        )
+        self._setup_goal_tasks(_task_distribution(distribution, n_train_tasks, n_test_tasks, task_seed), 3, init_kwargs)
+
+    def _sample_goal(self) -> np.ndarray:
+        return self._goal.copy()  # the task's goal, in place of FetchReach's random one
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
-        self._goal = np.array(self._task.goal, dtype=np.float64)
-        self._goal_list = list(self._task.goal)
-        obs, info = self.env.reset(seed=seed, options=options)
-        base: Any = self.env.unwrapped
-        base.goal = self._goal.copy()
-        base._render_callback()  # moves the target site to the goal
-        distance = math.dist(obs["achieved_goal"].tolist(), self._goal_list)
+        self._activate_task(self._task)
+        obs, info = super().reset(seed=seed, options=options)
+        self._render_callback()  # moves the target site to the goal
+        distance = self._goal_distance(obs["achieved_goal"])
         info["goal_distance"] = distance
-        info["success"] = float(distance < base.distance_threshold)
-        return self._flatten(obs), info
+        info["success"] = float(distance < self.distance_threshold)
+        return np.concatenate((obs["observation"], obs["achieved_goal"])), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        info["goal_distance"] = math.dist(obs["achieved_goal"].tolist(), self._goal_list)
+        obs, reward, terminated, truncated, info = super().step(action)
+        info["goal_distance"] = self._goal_distance(obs["achieved_goal"])
         info["success"] = info["is_success"]
         return np.concatenate((obs["observation"], obs["achieved_goal"])), reward, terminated, truncated, info
 

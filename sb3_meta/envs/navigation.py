@@ -21,7 +21,7 @@ SB3's ``VecEnv`` interface and the ``MetaEnv`` methods through ``env_method``.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import gymnasium as gym
 import numpy as np
@@ -87,6 +87,10 @@ class Navigation2D(MetaEnvMixin, gym.Env):
 
     metadata = {"render_modes": []}
 
+    #: The natively vectorized VecEnv of this family, which ``make_meta_vec_env`` uses when no ``vec_env_cls``
+    #: is given (set below, after its class).
+    native_vec_env: ClassVar[type[VecEnv]]
+
     def __init__(
         self,
         max_episode_steps: int = 100,
@@ -140,6 +144,10 @@ class Navigation2DVecEnv(VecEnv):
     :param goal_tolerance: termination radius (per coordinate)
     :param normalize_actions: ``True`` (default): actions in ``[-1, 1]^2``, scaled by 0.1; ``False``: raw displacements
     """
+
+    #: ``set_task`` takes effect at once (the auto-reset start does not depend on the goal), so a TaskVecEnv that
+    #: resamples tasks at episode ends needs no extra reset.
+    applies_tasks_immediately = True
 
     def __init__(
         self,
@@ -241,3 +249,6 @@ class Navigation2DVecEnv(VecEnv):
     def positions(self) -> np.ndarray:
         """Current positions of all sub-envs, shape ``(n_envs, 2)`` (read-only copy)."""
         return self._positions.copy()
+
+
+Navigation2D.native_vec_env = Navigation2DVecEnv

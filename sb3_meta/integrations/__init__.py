@@ -2,9 +2,9 @@
 
 * :mod:`sb3_meta.integrations.metaworld`: score a MetaTRPO / MetaPPO model with MetaWorld's own
   ``metaworld.evaluation.metalearning_evaluation`` (:func:`metaworld_evaluate`, :class:`MetaWorldAgentAdapter`).
-* :mod:`sb3_meta.integrations.rl_zoo3`: train sb3_meta's algorithms with rl-baselines3-zoo
-  (:func:`register_algorithms`, :class:`MetaExperimentManager`, :func:`load_zoo_run`; its ``train`` is
-  ``python -m sb3_meta train``).
+* :mod:`sb3_meta.integrations.rl_zoo3`: train sb3_meta's algorithms with rl-baselines3-zoo, on the zoo's own
+  ``train()`` (:func:`register_algorithms`, :class:`MetaExperimentManager`, :func:`load_zoo_run`; its ``train``
+  is ``python -m sb3_meta train``, its hyperparameter files the package data ``sb3_meta/zoo_configs/<algo>.yml``).
 
 The submodules are imported on first use; MetaWorld itself only when an evaluation env is built, with an
 ``ImportError`` naming ``pip install sb3_meta[metaworld]`` when it is missing, and rl_zoo3 with one naming

@@ -1,4 +1,4 @@
-"""Score a MetaTRPO / MetaPPO model with MetaWorld's own meta-learning evaluation.
+"""Score any sb3_meta meta-learner (MetaTRPO, MetaPPO, MQL...) with MetaWorld's own meta-learning evaluation.
 
 MetaWorld 3 ships its meta-test protocol as ``metaworld.evaluation.metalearning_evaluation(agent, eval_envs, ...)``.
 It drives a gymnasium vector env over the benchmark's *test* tasks (one task per sub-env) and an
@@ -19,11 +19,10 @@ agent with this protocol (``metaworld.evaluation.MetaLearningAgent``)::
 
 and reports the mean success rate, the mean return and the success rate of every task class.
 
-:class:`MetaWorldAgentAdapter` implements that protocol for a
-:class:`~sb3_meta.maml.base.MetaOnPolicyAlgorithm`: each sub-env is one task, ``adapt()`` packs the
-episodes MetaWorld collected into an :class:`~sb3_meta.common.buffers.EpisodeBatch` and runs the
-model's own inner loop (``model.adapt_parameters``) on it, exactly as ``model.sample_adaptation``
-would on episodes it collected itself. The meta-parameters are never modified.
+:class:`MetaWorldAgentAdapter` implements that protocol for any
+:class:`~sb3_meta.common.meta_learner.MetaLearner`: each sub-env is one task, ``adapt()`` hands the
+episodes MetaWorld collected to ``model.adapt_to_episodes``, exactly as sb3_meta's own meta-test does
+with episodes it collected itself. The meta-parameters are never modified.
 :func:`metaworld_evaluate` builds MetaWorld's test vector env (``gym.make_vec("Meta-World/ML1-test", ...)``),
 runs the evaluation and returns its numbers as a :class:`MetaWorldEvaluation`.
 
@@ -42,10 +41,9 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 
-from sb3_meta.common.buffers import Episode, EpisodeBatch
 from sb3_meta.common.checks import check_count
-from sb3_meta.common.maml.functional import stack_parameters
-from sb3_meta.maml.base import AdaptedPolicy, MetaOnPolicyAlgorithm
+from sb3_meta.common.collection import ContextActor, Episode
+from sb3_meta.common.meta_learner import MetaLearner, TaskPolicies
 
 __all__ = [
     "METAWORLD_ML_BENCHMARKS",
@@ -74,78 +72,83 @@ def _import_metaworld() -> ModuleType:
 
 
 class MetaWorldAgentAdapter:
-    """A MetaTRPO / MetaPPO model as MetaWorld's ``MetaLearningAgent`` (``init``, ``adapt_action``, ``step``,
-    ``adapt``, ``eval_action``, ``reset``).
+    """Any sb3_meta :class:`~sb3_meta.common.meta_learner.MetaLearner` (MetaTRPO, MetaPPO, MQL...) as MetaWorld's
+    ``MetaLearningAgent`` (``init``, ``adapt_action``, ``step``, ``adapt``, ``eval_action``, ``reset``).
 
-    Sub-env ``i`` of MetaWorld's vector env is task ``i``: its complete episodes since the last
-    ``adapt()`` (or ``init()``) are its support set, and it acts with its own adapted parameters.
-    ``adapt()`` takes one inner step per call; inner step ``k`` uses the model's test-time step size of
-    step ``k`` (``inner_lr``, default the model's ``test_inner_lr``: α, then α/2), the model's advantage estimator
-    (``gamma``, ``gae_lambda``, ``normalize_advantage``, linear baseline) and its inner loss.
-    MetaWorld's :class:`~metaworld.evaluation.Timestep` carries no ``info``, so the episodes it
-    hands over have ``success=False`` (success only enters the model's logs, never the inner loss).
+    Sub-env ``i`` of MetaWorld's vector env is task ``i``: its complete episodes since the last ``init()`` are
+    its support set, and it acts with its own adapted policy. Each ``adapt()`` call hands the learner every
+    round collected since ``init()`` (``model.adapt_to_episodes``), exactly as the learner's own meta-test
+    (:func:`~sb3_meta.common.meta_learner.run_meta_test`) would on episodes it collected itself: a MAML-style
+    model takes one inner step per round (step ``k`` with the model's test-time step size of step ``k``,
+    ``inner_lr``), MQL adapts on all of them. The meta-parameters are never modified.
 
-    Episodes still running when ``adapt()`` is called are dropped; when the sub-envs ended
-    different numbers of episodes, the first ``min`` of each are used (MetaWorld's episodes all
-    have the same length during adaptation, so this only matters with early terminations).
+    MetaWorld's :class:`~metaworld.evaluation.Timestep` carries no ``info`` and no next observation. Success
+    only enters the logs, so the episodes have ``success=False``. A learner with a context (MQL) needs the
+    rewards at every step, evaluation included, and the next observations: :func:`metaworld_evaluate` wraps
+    MetaWorld's vector env so that each step reaches :meth:`observe_step`; driving the adapter by hand, call
+    it after every ``eval_envs.step``.
 
-    :param model: the meta-trained model (never modified)
-    :param deterministic: act with the adapted policies' mode in ``eval_action`` (``adapt_action``
-        always samples: the inner loop is on-policy)
-    :param inner_lr: step sizes, one per inner step, the last one repeating (see
-        :meth:`~sb3_meta.maml.base.MetaOnPolicyAlgorithm.step_size_schedule`)
+    Episodes still running when ``adapt()`` is called are dropped; when the sub-envs ended different
+    numbers of episodes, the first ``min`` of each are used.
+
+    :param model: the meta-trained learner (never modified)
+    :param deterministic: act with the adapted policies' mode in ``eval_action`` (default: the learner's
+        ``collect_deterministic``); ``adapt_action`` collects as the learner's own meta-test does
+    :param inner_lr: step sizes, one per inner step, the last one repeating (MAML-style learners)
     """
 
     def __init__(
-        self, model: MetaOnPolicyAlgorithm, deterministic: bool = False, inner_lr: float | Sequence[float] | None = None
+        self, model: MetaLearner, deterministic: bool | None = None, inner_lr: float | Sequence[float] | None = None
     ) -> None:
-        if not isinstance(model, MetaOnPolicyAlgorithm):
+        if not isinstance(model, MetaLearner):
             raise TypeError(
-                f"MetaWorldAgentAdapter needs a MAML-style sb3_meta model (MetaTRPO, MetaPPO), got {type(model).__name__}."
+                "MetaWorldAgentAdapter needs an sb3_meta meta-learner (MetaTRPO, MetaPPO, MQL...), "
+                f"got {type(model).__name__}."
             )
+        model.check_meta_test(None, inner_lr)
         self.model = model
-        self.deterministic = deterministic
-        self._step_sizes = model.step_size_schedule(inner_lr)
+        self.deterministic = model.collect_deterministic if deterministic is None else deterministic
+        self.inner_lr = inner_lr
         #: mean undiscounted return of the episodes handed to each ``adapt()`` call, one list per ``init()``
-        #: (entry ``k``: collected with the parameters after ``k`` inner steps; ``k = 0`` is the meta-policy)
+        #: (entry ``k``: collected with the policies after ``k`` adaptation steps; ``k = 0`` is the meta-policy)
         self.adaptation_returns: list[list[float]] = []
         self._n_envs: int | None = None
-        self._params: Params = {}
-        self._batches: list[EpisodeBatch] = []
-        self._adapted: Params | None = None
+        self._policies: TaskPolicies | None = None
+        self._rounds: list[list[list[Episode]]] = []
+        self._actor: Any = None
+        self._actor_mode: bool | None = None
+        self._next_obs: np.ndarray | None = None
         self._episodes: list[list[Episode]] = []
-        self._running: list[list[tuple[np.ndarray, np.ndarray, float]]] = []
-        self._forget()
+        self._running: list[list[tuple[np.ndarray, np.ndarray, float, np.ndarray | None]]] = []
 
     # ---- state
     @property
     def n_steps(self) -> int:
-        """Inner steps taken since the last ``init()``."""
-        return len(self._batches)
+        """Adaptation steps taken since the last ``init()``."""
+        return len(self._rounds)
 
     @property
-    def adapted_parameters(self) -> Params | None:
-        """The stacked adapted parameters (leading dimension: the sub-envs), ``None`` before the first ``adapt()``."""
-        return self._adapted
+    def policies(self) -> TaskPolicies | None:
+        """The policies every sub-env acts with (``None`` before the first action)."""
+        return self._policies
 
-    def adapted_policy(self, index: int) -> AdaptedPolicy:
-        """The policy sub-env ``index`` acts with, as an :class:`~sb3_meta.maml.base.AdaptedPolicy` (SB3 ``predict``).
+    def adapted_policy(self, index: int) -> Any:
+        """The policy sub-env ``index`` acts with, with SB3's ``predict``.
 
         :param index: the sub-env (task) index in MetaWorld's vector env
         """
-        if self._adapted is None:
-            adapted, _ = self.model.functional.split(self._params)
-            return AdaptedPolicy(self.model, adapted)
-        if not 0 <= index < next(iter(self._adapted.values())).shape[0]:
+        if self._policies is None:
+            return self.model.meta_policies(1).predictor(0)
+        if not 0 <= index < self._policies.n_tasks:
             raise IndexError(f"index {index} is out of range for {self._n_envs} sub-envs.")
-        return AdaptedPolicy(self.model, {name: value[index] for name, value in self._adapted.items()})
+        return self._policies.predictor(index)
 
-    def _start_collection(self, n_envs: int | None) -> None:
-        self._episodes = [[] for _ in range(n_envs or 0)]
-        self._running = [[] for _ in range(n_envs or 0)]
+    def _start_collection(self) -> None:
+        self._episodes = [[] for _ in range(self._n_envs or 0)]
+        self._running = [[] for _ in range(self._n_envs or 0)]
 
     def _check_obs(self, observations: np.ndarray) -> np.ndarray:
-        observations = np.asarray(observations)
+        observations = np.asarray(observations, dtype=np.float32)
         shape = tuple(self.model.observation_space.shape or ())
         if observations.ndim != len(shape) + 1 or observations.shape[1:] != shape:
             raise ValueError(
@@ -155,65 +158,67 @@ class MetaWorldAgentAdapter:
         n_envs = observations.shape[0]
         if self._n_envs is None:
             self._n_envs = n_envs
-            self._start_collection(n_envs)
+            self._start_collection()
         elif n_envs != self._n_envs:
             raise ValueError(
                 f"Got observations of {n_envs} sub-envs, but this agent has been acting on {self._n_envs}: "
                 "use one adapter per vector env."
             )
+        if self._policies is None:
+            self._policies = self.model.meta_policies(n_envs)
         return observations
 
-    # ---- MetaWorld's protocol
-    def _forget(self) -> None:
-        self._params = {name: value.detach() for name, value in self.model.functional.parameters().items()}
-        self._batches = []
-        self._adapted = None
-        self._start_collection(self._n_envs)
+    def _act(self, observations: np.ndarray, deterministic: bool) -> tuple[np.ndarray, np.ndarray]:
+        """Stored actions (as the learner keeps them) and env actions (clipped to the action space)."""
+        observations = self._check_obs(observations)
+        if self._actor is None or self._actor_mode != deterministic:
+            assert self._policies is not None
+            self._actor = self._policies.actor(np.arange(observations.shape[0]), deterministic)
+            self._actor_mode = deterministic
+        actions = np.asarray(self._actor(observations))
+        space = self.model.action_space
+        env_actions = np.clip(actions, space.low, space.high) if isinstance(space, spaces.Box) else actions
+        return actions, env_actions
 
+    # ---- MetaWorld's protocol
     def init(self) -> None:
         """Start a new evaluation round: forget the adaptation, act with the meta-policy again."""
-        self._forget()
+        self._policies = None if self._n_envs is None else self.model.meta_policies(self._n_envs)
+        self._rounds, self._actor = [], None
+        self._start_collection()
         self.adaptation_returns.append([])
 
     def reset(self, env_mask: np.ndarray) -> None:
-        """Called by MetaWorld when episodes end; a feed-forward policy has no state to reset.
+        """Called by MetaWorld when episodes end; a context actor resets its state in :meth:`observe_step`.
 
         :param env_mask: the sub-envs whose episode ended
         """
 
-    def _act(self, observations: np.ndarray, deterministic: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Raw actions, env actions (clipped to the action space) and log-probabilities of the raw actions."""
-        observations = self._check_obs(observations)
-        model = self.model
-        functional = model.functional
-        adapted_theta, shared = functional.split(self._params)
-        obs = th.as_tensor(observations, device=model.device).float()
-        if self._adapted is None:
-            params, obs = stack_parameters(adapted_theta, 1), obs.unsqueeze(0)  # (1, n_envs, d): θ for every sub-env
-        else:
-            params, obs = self._adapted, obs.unsqueeze(1)  # (n_envs, 1, d): sub-env i with its own parameters
-        with th.no_grad():
-            dist = functional.distribution_params(params, shared, obs)
-            actions = functional.sample(dist, deterministic)
-            log_probs = functional.log_prob(dist, actions)
-        n_envs = observations.shape[0]
-        raw = actions.reshape(n_envs, *(model.action_space.shape or ())).cpu().numpy()
-        log_probs_np = log_probs.reshape(n_envs).cpu().numpy()
-        env_actions = raw
-        if isinstance(model.action_space, spaces.Box):
-            env_actions = np.clip(raw, model.action_space.low, model.action_space.high)
-        return raw, env_actions, log_probs_np
+    def observe_step(self, actions: np.ndarray, rewards: np.ndarray, observations: np.ndarray, dones: np.ndarray,
+                     next_observations: np.ndarray | None = None) -> None:  # fmt: skip
+        """Tell the agent what one vector step returned (context learners need the rewards at every step).
+
+        :param actions: the actions sent to the env
+        :param rewards: the rewards
+        :param observations: the observations the step returned (the first of the next episode where one ended)
+        :param dones: terminated or truncated
+        :param next_observations: the true next observations (the final ones where an episode ended)
+        """
+        self._next_obs = np.asarray(observations if next_observations is None else next_observations, dtype=np.float32)
+        if isinstance(self._actor, ContextActor):
+            self._actor.observe(np.asarray(actions), np.asarray(rewards, dtype=np.float32).reshape(-1),
+                                np.asarray(observations, dtype=np.float32), np.asarray(dones).reshape(-1))  # fmt: skip
 
     def adapt_action(self, observations: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """Sample the actions of the current (adapted) policies, to collect adaptation episodes.
+        """The actions of the current (adapted) policies, to collect adaptation episodes.
 
         :param observations: a batch of observations, one per sub-env
-        :return: the actions (clipped to the action space) and ``{"raw_actions", "log_probs"}``, which MetaWorld
-            hands back in ``Timestep.aux_policy_outputs`` (the inner loss uses the unclipped actions, as
-            ``model.collect_episodes`` does)
+        :return: the actions (clipped to the action space) and ``{"raw_actions"}``, which MetaWorld hands back in
+            ``Timestep.aux_policy_outputs`` (the inner loss uses the unclipped actions, as the collector stores them)
         """
-        raw, env_actions, log_probs = self._act(observations, deterministic=False)
-        return env_actions, {"raw_actions": raw, "log_probs": log_probs}
+        raw, env_actions = self._act(observations, self.model.collect_deterministic)
+        self._next_obs = None
+        return env_actions, {"raw_actions": raw}
 
     def step(self, timestep: Any) -> None:
         """Record one vector step of adaptation data (a ``metaworld.evaluation.Timestep``).
@@ -225,38 +230,45 @@ class MetaWorldAgentAdapter:
         aux = timestep.aux_policy_outputs or {}
         actions = np.asarray(aux.get("raw_actions", timestep.action))
         rewards = np.asarray(timestep.reward, dtype=np.float32).reshape(-1)
-        dones = np.logical_or(np.asarray(timestep.terminated), np.asarray(timestep.truncated)).reshape(-1)
+        terminated = np.asarray(timestep.terminated).reshape(-1)
+        truncated = np.asarray(timestep.truncated).reshape(-1)
+        next_obs = self._next_obs
         for i in range(observations.shape[0]):
-            self._running[i].append((observations[i], actions[i], float(rewards[i])))
-            if dones[i]:
+            self._running[i].append(
+                (observations[i], actions[i], float(rewards[i]), None if next_obs is None else next_obs[i])
+            )
+            if terminated[i] or truncated[i]:
                 steps = self._running[i]
+                has_next = all(s[3] is not None for s in steps)
                 self._episodes[i].append(
                     Episode(
                         np.stack([s[0] for s in steps]),
                         np.stack([s[1] for s in steps]),
                         np.array([s[2] for s in steps], dtype=np.float32),
                         False,
+                        next_observations=np.stack([s[3] for s in steps]) if has_next else None,  # type: ignore[misc]
+                        terminated=bool(terminated[i]),
+                        truncated=bool(truncated[i] and not terminated[i]),
                     )
                 )
                 self._running[i] = []
 
     def adapt(self) -> None:
-        """One inner step of every sub-env's policy on its episodes since the last ``adapt()`` / ``init()``."""
+        """One adaptation step of every sub-env's policy on its episodes since ``init()``."""
         n_episodes = min((len(episodes) for episodes in self._episodes), default=0)
         if n_episodes == 0:
             raise RuntimeError(
                 "adapt() was called before every sub-env ended an episode: MetaWorld's evaluation collects "
                 "adaptation_episodes >= 1 complete episodes per sub-env before each adapt()."
             )
-        model = self.model
-        batch = model.episode_batch([episodes[:n_episodes] for episodes in self._episodes])
+        collected = [episodes[:n_episodes] for episodes in self._episodes]
         if not self.adaptation_returns:
             self.adaptation_returns.append([])
-        self.adaptation_returns[-1].append(batch.task_returns().mean().item())
-        self._batches.append(batch)
-        chain, _ = model.adapt_parameters(self._params, self._batches, create_graph=False, step_sizes=self._step_sizes)
-        self._adapted = {name: value.detach() for name, value in chain[-1].items()}
-        self._start_collection(self._n_envs)
+        self.adaptation_returns[-1].append(float(np.mean([[e.rewards.sum() for e in task] for task in collected])))
+        self._rounds.append(collected)
+        self._policies = self.model.adapt_to_episodes(self._rounds, inner_lr=self.inner_lr)
+        self._actor = None
+        self._start_collection()
 
     def eval_action(self, observations: np.ndarray) -> np.ndarray:
         """The actions of the adapted policies (the meta-policy before any ``adapt()``), clipped to the action space.
@@ -264,6 +276,28 @@ class MetaWorldAgentAdapter:
         :param observations: a batch of observations, one per sub-env
         """
         return self._act(observations, self.deterministic)[1]
+
+
+class _StepRelay:
+    """Wraps MetaWorld's gymnasium vector env so that every step also reaches ``agent.observe_step``."""
+
+    def __init__(self, envs: Any, agent: MetaWorldAgentAdapter) -> None:
+        self.envs, self.agent = envs, agent
+
+    def step(self, actions: np.ndarray) -> Any:
+        obs, rewards, terminations, truncations, infos = self.envs.step(actions)
+        dones = np.logical_or(terminations, truncations)
+        next_obs = np.array(obs, dtype=np.float32)
+        final = infos.get("final_obs") if isinstance(infos, dict) else None
+        if final is not None and dones.any():
+            for i in np.flatnonzero(dones):
+                if final[i] is not None:
+                    next_obs[i] = final[i]
+        self.agent.observe_step(actions, rewards, obs, dones, next_obs)
+        return obs, rewards, terminations, truncations, infos
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.envs, name)
 
 
 @dataclass(frozen=True)
@@ -295,12 +329,12 @@ class MetaWorldEvaluation:
     evaluation_episodes: int = 0
 
 
-def _check_positive(**values: int) -> None:
+def _check_positive(**values: int) -> None:  # one check_count per keyword, for the many counts of the functions below
     for name, value in values.items():
         check_count(name, value)
 
 
-def _check_spaces(model: MetaOnPolicyAlgorithm, envs: Any) -> None:
+def _check_spaces(model: MetaLearner, envs: Any) -> None:
     obs_space, action_space = envs.single_observation_space, envs.single_action_space
     if obs_space.shape != model.observation_space.shape:
         raise ValueError(
@@ -381,7 +415,7 @@ def make_metaworld_test_envs(
 
 
 def metaworld_evaluate(
-    model: MetaOnPolicyAlgorithm,
+    model: MetaLearner,
     benchmark: str = "ML1",
     task_name: str | None = "reach-v3",
     num_evals: int = 2,
@@ -392,7 +426,7 @@ def metaworld_evaluate(
     total_tasks_per_cls: int | None = 40,
     max_episode_steps: int | None = None,
     seed: int | None = None,
-    deterministic: bool = False,
+    deterministic: bool | None = None,
     envs: Any = None,
     vector_strategy: str = "sync",
     env_kwargs: Mapping[str, Any] | None = None,
@@ -410,7 +444,7 @@ def metaworld_evaluate(
     :param benchmark: one of :data:`METAWORLD_ML_BENCHMARKS`
     :param task_name: the ML1 task class (ignored by the other benchmarks)
     :param num_evals: evaluation rounds; each moves every sub-env to its next test goal
-    :param adaptation_steps: inner steps before evaluation (default ``model.inner_steps``)
+    :param adaptation_steps: adaptation steps before evaluation (default ``model.inner_steps``, 1 for MQL)
     :param adaptation_episodes: episodes per sub-env before each inner step (default ``model.episodes_per_task``)
     :param evaluation_episodes: evaluation episodes per task class and round
     :param meta_batch_size: sub-envs of MetaWorld's test env (a multiple of the number of test classes)
@@ -419,7 +453,8 @@ def metaworld_evaluate(
     :param max_episode_steps: episode length (``None``: MetaWorld's 500)
     :param seed: seeds MetaWorld's goals (``metaworld.ML1(task_name, seed=seed)``...) and envs; sb3_meta's env of the
         same goals is ``sb3_meta.ML1Env(task_name, seed=seed)``
-    :param deterministic: evaluate with the adapted policies' mode instead of sampling
+    :param deterministic: evaluate with the adapted policies' mode (default: the learner's ``collect_deterministic``:
+        MAML samples, MQL acts with its deterministic actor)
     :param envs: a MetaWorld test vector env made beforehand (then the env arguments above are unused and it is
         not closed)
     :param vector_strategy: ``"sync"`` or ``"async"`` sub-envs
@@ -428,7 +463,7 @@ def metaworld_evaluate(
     :return: MetaWorld's numbers as a :class:`MetaWorldEvaluation`
     """
     metaworld = _import_metaworld()
-    adaptation_steps = model.inner_steps if adaptation_steps is None else adaptation_steps
+    adaptation_steps = getattr(model, "inner_steps", 1) if adaptation_steps is None else adaptation_steps
     adaptation_episodes = model.episodes_per_task if adaptation_episodes is None else adaptation_episodes
     _check_positive(
         num_evals=num_evals,
@@ -453,7 +488,7 @@ def metaworld_evaluate(
         agent = MetaWorldAgentAdapter(model, deterministic=deterministic, inner_lr=inner_lr)
         mean_success, mean_return, per_task = metaworld.evaluation.metalearning_evaluation(
             agent,
-            envs,
+            _StepRelay(envs, agent),
             num_evals=num_evals,
             adaptation_steps=adaptation_steps,
             adaptation_episodes=adaptation_episodes,

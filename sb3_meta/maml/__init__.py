@@ -1,8 +1,8 @@
-"""MAML and ANIL around SB3 policies: MetaTRPO, MetaPPO (``adapt="head"`` for ANIL)."""
+"""MAML and ANIL around SB3 policies: MetaTRPO, MetaPPO (``adapt_layers="head"`` for ANIL)."""
 
-from sb3_meta.maml.base import AdaptedPolicy, MetaOnPolicyAlgorithm
+from sb3_meta.maml.base import MetaOnPolicyAlgorithm
 from sb3_meta.maml.meta_ppo import MetaPPO
 from sb3_meta.maml.meta_trpo import MetaTRPO
-from sb3_meta.maml.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
+from sb3_meta.maml.policies import AdaptedPolicy, MAMLTaskPolicies, MlpPolicy
 
-__all__ = ["AdaptedPolicy", "CnnPolicy", "MetaOnPolicyAlgorithm", "MetaPPO", "MetaTRPO", "MlpPolicy", "MultiInputPolicy"]
+__all__ = ["AdaptedPolicy", "MAMLTaskPolicies", "MetaOnPolicyAlgorithm", "MetaPPO", "MetaTRPO", "MlpPolicy"]

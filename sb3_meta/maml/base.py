@@ -1,89 +1,77 @@
-"""What MetaTRPO and MetaPPO share: task sampling, batched episode collection, the functional inner loop."""
+"""What MetaTRPO and MetaPPO share: task sampling, batched episode collection, the functional inner loop.
+
+Why ``BaseAlgorithm`` and not SB3's ``OnPolicyAlgorithm``: a meta-iteration is not ``n_steps`` of every
+sub-env into a ``RolloutBuffer`` followed by ``train()``. It is complete episodes of a batch of tasks,
+collected with θ, an inner step, episodes again with each task's adapted parameters, and a meta-update
+over the whole chain; ``OnPolicyAlgorithm`` would leave its buffer, ``n_steps``, ``ent_coef``,
+``vf_coef`` and ``max_grad_norm`` as dummies and its ``learn`` unused (it also logs before it trains).
+So the base is ``BaseAlgorithm`` with SB3's ``_setup_learn``, callbacks, logger, info buffers and
+save/load, and its own :meth:`MetaOnPolicyAlgorithm.learn`, written as SB3's: ``collect`` (here
+:meth:`~MetaOnPolicyAlgorithm._sample_adaptation`), then ``train`` (:meth:`~MetaOnPolicyAlgorithm.meta_update`),
+then log. The model implements :class:`~sb3_meta.common.meta_learner.MetaLearner`.
+"""
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+import warnings
+from collections.abc import Sequence
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
-from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_meta.common.buffers import Episode, EpisodeBatch, collect_episodes
 from sb3_meta.common.checks import check_count, check_number, check_range, check_spaces_match, check_step_sizes
 from sb3_meta.common.maml.functional import (
+    ADAPT_CHOICES,
     InnerStepSizes,
     PolicyFunctional,
     adapted_parameter_names,
-    sgd_step,
-    stack_parameters,
 )
+from sb3_meta.common.meta_learner import adapt_to_task
 from sb3_meta.common.save_util import AtomicSaveLoadMixin
-from sb3_meta.maml.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
+from sb3_meta.maml.inner_loop import InnerLoopMixin, Params, PostAdaptationTerms, StepSizeSchedule
+from sb3_meta.maml.policies import AdaptedPolicy, MAMLTaskPolicies, MlpPolicy
 from sb3_meta.vec_env import TaskVecEnv, as_task_vec_env, get_task_vec_env
 
-__all__ = ["AdaptedPolicy", "MetaOnPolicyAlgorithm"]
+__all__ = ["AdaptedPolicy", "MetaOnPolicyAlgorithm", "PostAdaptationTerms", "resolve_adapt_layers"]
 
 SelfMetaOnPolicyAlgorithm = TypeVar("SelfMetaOnPolicyAlgorithm", bound="MetaOnPolicyAlgorithm")
-Params = dict[str, th.Tensor]
-#: ``step -> {adapted parameter name: step size}`` for the inner loop's step ``step`` (0-based).
-StepSizeSchedule = Callable[[int], dict[str, th.Tensor]]
 
 
-class AdaptedPolicy:
-    """A policy adapted to one task: the meta-policy's modules evaluated with adapted parameters.
-
-    It has SB3's ``predict`` and leaves the meta-parameters untouched.
-
-    :param model: the meta-trained model
-    :param adapted: the adapted parameters (one task, no leading dimension)
-    :param task: the task it was adapted to
-    """
-
-    def __init__(self, model: MetaOnPolicyAlgorithm, adapted: Params, task: Any = None) -> None:
-        self.model = model
-        self.adapted = {name: value.detach().unsqueeze(0) for name, value in adapted.items()}
-        self.task = task
-
-    @property
-    def parameters(self) -> Params:
-        """The adapted parameters (name -> tensor)."""
-        return {name: value[0] for name, value in self.adapted.items()}
-
-    def predict(
-        self,
-        observation: np.ndarray,
-        state: tuple[np.ndarray, ...] | None = None,
-        episode_start: np.ndarray | None = None,
-        deterministic: bool = False,
-    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
-        """Like SB3's ``predict``: an action (batch of actions) for ``observation``."""
-        policy = self.model.policy
-        obs_tensor, vectorized = policy.obs_to_tensor(observation)
-        functional = self.model.functional
-        _, shared = functional.split(functional.parameters())
-        with th.no_grad():
-            assert isinstance(obs_tensor, th.Tensor), "MAML/ANIL policies take Box observations"
-            dist = functional.distribution_params(self.adapted, shared, obs_tensor.float().unsqueeze(0))
-            actions = functional.sample(dist, deterministic)[0].cpu().numpy()
-        actions = self.model._clip_actions(actions)
-        if not vectorized:
-            actions = actions[0]
-        return actions, None
+def resolve_adapt_layers(adapt_layers: str, adapt: str | None) -> str:
+    """``adapt_layers``, or the deprecated ``adapt`` (which shadowed the ``adapt()`` method) with a warning."""
+    if adapt is not None:
+        warnings.warn(
+            "The constructor argument adapt= is deprecated (it shadows the adapt() method once a model is loaded): "
+            "use adapt_layers='all' (MAML) or adapt_layers='head' (ANIL).",
+            DeprecationWarning,
+            stacklevel=4,  # the user's MetaTRPO(...) / MetaPPO(...) call
+        )
+        adapt_layers = adapt
+    if adapt_layers not in ADAPT_CHOICES:
+        raise ValueError(f"Unknown adapt_layers={adapt_layers!r}: accepted values are 'all' (MAML) and 'head' (ANIL).")
+    return adapt_layers
 
 
-class MetaOnPolicyAlgorithm(AtomicSaveLoadMixin, OnPolicyAlgorithm):
+class MetaOnPolicyAlgorithm(InnerLoopMixin, AtomicSaveLoadMixin, BaseAlgorithm):
     """The base of MAML-style meta-algorithms over SB3 ``ActorCriticPolicy`` policies.
 
     One meta-iteration samples ``meta_batch_size`` train tasks, collects ``episodes_per_task``
     complete episodes per task with θ, takes ``inner_steps`` policy-gradient steps (fresh episodes
     after each), collects post-adaptation episodes and calls :meth:`meta_update`.
+
+    As a :class:`~sb3_meta.common.meta_learner.MetaLearner` it collects its adaptation episodes with sampled
+    actions (``collect_deterministic = False``: the inner policy-gradient step needs them) and takes one inner
+    step per round of episodes.
 
     :param policy: the policy (``"MlpPolicy"`` or an ``ActorCriticPolicy`` subclass)
     :param env: a task distribution: a :class:`~sb3_meta.vec_env.TaskVecEnv`, a VecEnv of ``MetaEnv`` s,
@@ -93,7 +81,7 @@ class MetaOnPolicyAlgorithm(AtomicSaveLoadMixin, OnPolicyAlgorithm):
     :param episodes_per_task: complete episodes per task and per inner step (and post-adaptation)
     :param inner_lr: inner-loop step size α
     :param inner_steps: inner policy-gradient steps
-    :param adapt: ``"all"`` (MAML) or ``"head"`` (ANIL: only the action head and log-std adapt)
+    :param adapt_layers: ``"all"`` (MAML) or ``"head"`` (ANIL: only the action head and log-std adapt)
     :param first_order: FOMAML (ignore second derivatives through the inner step)
     :param learn_inner_lr: learn one step size per adapted tensor and inner step in the outer loop
     :param inner_loss_weights: MAML++ multi-step loss: weight of the outer objective after each inner step
@@ -117,13 +105,11 @@ class MetaOnPolicyAlgorithm(AtomicSaveLoadMixin, OnPolicyAlgorithm):
     :param seed: random seed
     :param device: torch device
     :param _init_setup_model: build the networks at construction
+    :param adapt: deprecated name of ``adapt_layers``
     """
 
-    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
-        "MlpPolicy": MlpPolicy,
-        "CnnPolicy": CnnPolicy,
-        "MultiInputPolicy": MultiInputPolicy,
-    }
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
+    collect_deterministic: ClassVar[bool] = False
     env: TaskVecEnv
     functional: PolicyFunctional
     inner_step_sizes: InnerStepSizes
@@ -132,12 +118,12 @@ class MetaOnPolicyAlgorithm(AtomicSaveLoadMixin, OnPolicyAlgorithm):
         self,
         policy: str | type[ActorCriticPolicy],
         env: GymEnv | str,
-        learning_rate: float = 1e-3,
+        learning_rate: float | Schedule = 1e-3,
         meta_batch_size: int = 20,
         episodes_per_task: int = 10,
         inner_lr: float = 0.1,
         inner_steps: int = 1,
-        adapt: str = "all",
+        adapt_layers: str = "all",
         first_order: bool = False,
         learn_inner_lr: bool = False,
         inner_loss_weights: Sequence[float] | None = None,
@@ -154,13 +140,13 @@ class MetaOnPolicyAlgorithm(AtomicSaveLoadMixin, OnPolicyAlgorithm):
         seed: int | None = None,
         device: th.device | str = "cpu",
         _init_setup_model: bool = True,
+        adapt: str | None = None,
     ) -> None:
+        adapt_layers = resolve_adapt_layers(adapt_layers, adapt)
         meta_batch_size = check_count("meta_batch_size", meta_batch_size)
         episodes_per_task = check_count("episodes_per_task", episodes_per_task)
         inner_steps = check_count("inner_steps", inner_steps)
         inner_lr = check_number("inner_lr", inner_lr, positive=True)
-        if adapt not in ("all", "head"):
-            raise ValueError(f"Unknown adapt={adapt!r}: accepted values are 'all' (MAML) and 'head' (ANIL).")
         weights = _check_loss_weights(inner_loss_weights, inner_steps)
         test_step_sizes = None if test_inner_lr is None else check_step_sizes("test_inner_lr", test_inner_lr)
         gamma = check_range("gamma", gamma, 0.0, 1.0)
@@ -173,34 +159,31 @@ class MetaOnPolicyAlgorithm(AtomicSaveLoadMixin, OnPolicyAlgorithm):
             n_envs = check_count("n_envs", n_envs)
         if policy_kwargs and "use_sde" in policy_kwargs:
             raise ValueError("MAML/ANIL do not support gSDE policies (use_sde in policy_kwargs): use a plain Gaussian policy.")
+        _check_policy(policy)
         if env is not None:  # None only while loading a saved model
             env = as_task_vec_env(env, n_envs or _default_n_envs(env, meta_batch_size * episodes_per_task), seed)
+            _check_observation_space(env.observation_space)
         super().__init__(
             policy,
             env,
             learning_rate=learning_rate,
-            n_steps=1,
-            gamma=gamma,
-            gae_lambda=gae_lambda,
-            ent_coef=0.0,
-            vf_coef=0.0,
-            max_grad_norm=0.0,
-            use_sde=False,
-            sde_sample_freq=-1,
-            tensorboard_log=tensorboard_log,
-            monitor_wrapper=False,
             policy_kwargs=policy_kwargs,
+            tensorboard_log=tensorboard_log,
             verbose=verbose,
-            seed=seed,
             device=device,
-            _init_setup_model=False,
+            support_multi_env=True,
+            monitor_wrapper=False,
+            seed=seed,
+            use_sde=False,
             supported_action_spaces=(spaces.Box, spaces.Discrete),
         )
+        self.gamma = gamma
+        self.gae_lambda = gae_lambda
         self.meta_batch_size = meta_batch_size
         self.episodes_per_task = episodes_per_task
         self.inner_lr = inner_lr
         self.inner_steps = inner_steps
-        self.adapt_mode = adapt
+        self.adapt_layers = adapt_layers
         self.first_order = first_order
         self.learn_inner_lr = learn_inner_lr
         self.inner_loss_weights = [w / sum(weights) for w in weights]
@@ -218,12 +201,15 @@ class MetaOnPolicyAlgorithm(AtomicSaveLoadMixin, OnPolicyAlgorithm):
 
     # Set-up
     def _setup_model(self) -> None:
+        if "adapt_mode" in self.__dict__:  # a model saved before adapt_layers had its name
+            self.adapt_layers = self.__dict__.pop("adapt_mode")
         self._setup_lr_schedule()
         self.set_random_seed(self.seed)
         self.policy = self.policy_class(  # type: ignore[assignment]
             self.observation_space, self.action_space, self.lr_schedule, use_sde=False, **self.policy_kwargs
         ).to(self.device)
-        names = adapted_parameter_names(self.policy, self.adapt_mode)
+        assert isinstance(self.policy, ActorCriticPolicy)
+        names = adapted_parameter_names(self.policy, self.adapt_layers)
         self.functional = PolicyFunctional(self.policy, names)
         self.inner_step_sizes = InnerStepSizes(names, self.inner_lr, self.inner_steps, self.learn_inner_lr).to(self.device)
 
@@ -235,6 +221,13 @@ class MetaOnPolicyAlgorithm(AtomicSaveLoadMixin, OnPolicyAlgorithm):
 
     def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
         super().set_env(as_task_vec_env(env, None, self.seed), force_reset)
+
+    @classmethod
+    def load(cls, path: Any, env: GymEnv | None = None, device: th.device | str = "auto", **kwargs: Any) -> Any:  # type: ignore[override]
+        """SB3's ``load``; the deprecated ``adapt=`` keyword is mapped to ``adapt_layers`` (it would shadow ``adapt()``)."""
+        if "adapt" in kwargs:
+            kwargs["adapt_layers"] = resolve_adapt_layers("all", kwargs.pop("adapt"))
+        return super().load(path, env=env, device=device, **kwargs)
 
     def meta_parameters(self) -> list[th.Tensor]:
         """The tensors the outer loop updates: the actor's parameters (and learned step sizes)."""
@@ -275,31 +268,8 @@ class MetaOnPolicyAlgorithm(AtomicSaveLoadMixin, OnPolicyAlgorithm):
             :func:`~sb3_meta.common.buffers.collect_episodes`)
         :return: the episodes as an :class:`EpisodeBatch`
         """
-        functional = self.functional
-        adapted_theta, shared = functional.split(functional.parameters())
-        shared = {name: value.detach() for name, value in shared.items()}
-        if adapted is None:
-            adapted = stack_parameters({k: v.detach() for k, v in adapted_theta.items()}, 1)
-            task_params_index = np.zeros(len(tasks), dtype=np.int64)
-        else:
-            adapted = {k: v.detach() for k, v in adapted.items()}
-            task_params_index = np.arange(len(tasks))
+        policies = MAMLTaskPolicies(self, adapted, len(tasks))
         n_envs = env.num_envs
-
-        def make_actor(assignment: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
-            params_index = task_params_index[assignment]
-            same_params = bool(np.all(params_index == params_index[0]))
-            env_params = {k: v[params_index[:1] if same_params else params_index] for k, v in adapted.items()}
-
-            def act(obs: np.ndarray) -> np.ndarray:
-                obs_tensor = th.as_tensor(obs, device=self.device).float()
-                obs_tensor = obs_tensor.unsqueeze(0) if same_params else obs_tensor.unsqueeze(1)
-                with th.no_grad():
-                    dist = functional.distribution_params(env_params, shared, obs_tensor)
-                    actions = functional.sample(dist, deterministic)
-                return actions.reshape(n_envs, *(self.action_space.shape or ())).cpu().numpy()
-
-            return act
 
         def on_step(dones: np.ndarray, infos: list[dict[str, Any]]) -> bool:
             assert callback is not None
@@ -315,7 +285,7 @@ class MetaOnPolicyAlgorithm(AtomicSaveLoadMixin, OnPolicyAlgorithm):
             env,
             tasks,
             n_episodes,
-            make_actor,
+            lambda assignment: policies.actor(assignment, deterministic),
             on_step if callback is not None else None,
             batch_timesteps=batch_timesteps,
         )
@@ -331,73 +301,28 @@ class MetaOnPolicyAlgorithm(AtomicSaveLoadMixin, OnPolicyAlgorithm):
         batch = EpisodeBatch.from_episodes(episodes, self.device)
         return batch.compute_advantages(self.gamma, self.gae_lambda, self.normalize_advantage, self.baseline_reg)
 
-    # The inner loop
-    def inner_loss(self, adapted: Params, shared: Params, batch: EpisodeBatch) -> th.Tensor:
-        """Vanilla policy-gradient loss of every task, summed over tasks: ``Σᵢ −mean(log π_θᵢ(a|s) Âᵢ)``."""
-        assert batch.advantages is not None
-        dist = self.functional.distribution_params(adapted, shared, batch.flat_observations())
-        log_prob = self.functional.log_prob(dist, batch.flat_actions())
-        mask = batch.flat(batch.mask)
-        per_task = -(log_prob * batch.flat(batch.advantages) * mask).sum(1) / mask.sum(1).clamp(min=1.0)
-        return per_task.sum()
+    # The MetaLearner contract (sb3_meta.common.meta_learner)
+    def meta_policies(self, n_tasks: int) -> MAMLTaskPolicies:
+        """θ for ``n_tasks`` tasks."""
+        return MAMLTaskPolicies(self, None, check_count("n_tasks", n_tasks))
 
-    def adapt_parameters(
-        self,
-        params: Params,
-        batches: Sequence[EpisodeBatch],
-        create_graph: bool = True,
-        step_sizes: StepSizeSchedule | None = None,
-    ) -> tuple[list[Params], Params]:
-        """Run the inner loop from ``params`` on ``batches`` (one batch per inner step).
+    def adapt_to_episodes(
+        self, rounds: Sequence[Sequence[Sequence[Episode]]], inner_lr: float | Sequence[float] | None = None
+    ) -> MAMLTaskPolicies:
+        """One inner step per round of episodes (``rounds[k][task]``, collected after ``k`` steps), from θ.
 
-        :param params: the meta-parameters (name -> tensor)
-        :param batches: one batch per inner step
-        :param create_graph: keep the graph (for the meta-gradient)
-        :param step_sizes: the step sizes of each step (default: the training ones, ``inner_step_sizes``;
-            :meth:`step_size_schedule` gives the test-time ones)
-        :return: the stacked adapted parameters after each step, and the shared (non-adapted) ones
+        :param inner_lr: test-time step sizes (default ``test_inner_lr``, see :meth:`step_size_schedule`)
         """
-        step_sizes = step_sizes or self.inner_step_sizes.step_sizes
-        adapted, shared = self.functional.split(params)
-        chain = []
-        with th.enable_grad():
-            current = stack_parameters(adapted, batches[0].n_tasks)
-            if not create_graph:
-                current = {k: v.detach().requires_grad_(True) for k, v in current.items()}
-            for step, batch in enumerate(batches):
-                loss = self.inner_loss(current, shared, batch)
-                current = sgd_step(current, loss, step_sizes(step), self.first_order, create_graph)
-                if not create_graph:
-                    current = {k: v.detach().requires_grad_(step + 1 < len(batches)) for k, v in current.items()}
-                chain.append(current)
-        return chain, shared
+        if len(rounds) == 0:
+            raise ValueError("adapt_to_episodes needs at least one round of episodes.")
+        params = {k: v.detach() for k, v in self.functional.parameters().items()}
+        batches = [self.episode_batch(round_episodes) for round_episodes in rounds]
+        chain, _ = self.adapt_parameters(params, batches, create_graph=False, step_sizes=self.step_size_schedule(inner_lr))
+        return MAMLTaskPolicies(self, chain[-1])
 
-    def step_size_schedule(self, inner_lr: float | Sequence[float] | None = None) -> StepSizeSchedule:
-        """The step sizes of test-time adaptation, as a function of the (0-based) inner step.
-
-        :param inner_lr: one step size or one per step, the last one repeating (default: ``test_inner_lr``,
-            else the trained step sizes for the first ``inner_steps`` steps and half the last one after them;
-            learned step sizes are used as learned, the last one repeating)
-        """
-        schedule = self.test_inner_lr if inner_lr is None else check_step_sizes("inner_lr", inner_lr)
-        trained = self.inner_step_sizes.step_sizes
-        if schedule is not None:
-            names = self.functional.adapted_names
-            values = [th.tensor(value, device=self.device) for value in schedule]
-            return lambda step: {name: values[min(step, len(values) - 1)] for name in names}
-        if self.learn_inner_lr:
-            return trained
-
-        def halved_after_training(step: int) -> dict[str, th.Tensor]:
-            sizes = trained(step)
-            return sizes if step < self.inner_steps else {name: size / 2 for name, size in sizes.items()}
-
-        return halved_after_training
-
-    def describe_step_sizes(self, n_steps: int, inner_lr: float | Sequence[float] | None = None) -> list[float]:
-        """The step size of each of ``n_steps`` test-time steps (the mean over tensors for learned ones)."""
-        schedule = self.step_size_schedule(inner_lr)
-        return [float(th.stack(list(schedule(step).values())).detach().mean()) for step in range(n_steps)]
+    def check_meta_test(self, batch_timesteps: int | None, inner_lr: float | Sequence[float] | None) -> None:
+        if inner_lr is not None:
+            check_step_sizes("inner_lr", inner_lr)
 
     def sample_adaptation(
         self,
@@ -522,6 +447,10 @@ class MetaOnPolicyAlgorithm(AtomicSaveLoadMixin, OnPolicyAlgorithm):
         callback.on_training_end()
         return self
 
+    def dump_logs(self, iteration: int = 0) -> None:
+        """SB3's on-policy log dump (``time/iterations``, ``rollout/ep_rew_mean``, ``time/fps``...)."""
+        OnPolicyAlgorithm.dump_logs(self, iteration)  # type: ignore[arg-type]  # uses BaseAlgorithm's attributes only
+
     def _record_iteration(self, batches: list[EpisodeBatch], update_time: float, iteration_time: float) -> None:
         pre, post = batches[0], batches[-1]
         self.logger.record("meta/pre_adaptation_return", pre.task_returns().mean().item())
@@ -553,20 +482,31 @@ class MetaOnPolicyAlgorithm(AtomicSaveLoadMixin, OnPolicyAlgorithm):
         :param n_steps: inner steps (0: the meta-policy itself)
         :param episodes: episodes before each step (default ``episodes_per_task``)
         :param inner_lr: step sizes, one per step (default: ``test_inner_lr``, see :meth:`step_size_schedule`)
-        :return: an :class:`AdaptedPolicy` with ``predict``
+        :return: an :class:`~sb3_meta.maml.policies.AdaptedPolicy` with SB3's ``predict``
         """
-        n_steps = check_count("n_steps", n_steps, minimum=0)
         vec_env = self.env if env is None else as_task_vec_env(env, None, None)
         task = get_task_vec_env(vec_env).get_tasks()[0] if task is None else task
-        sampled = self.sample_adaptation(
-            [task], n_steps, env=vec_env, episodes=episodes, collect_final=False, inner_lr=inner_lr
+        adapted = adapt_to_task(self, vec_env, task, n_steps, episodes, inner_lr)
+        assert isinstance(adapted, AdaptedPolicy)
+        adapted.task = task
+        return adapted
+
+
+def _check_policy(policy: Any) -> None:
+    if policy in ("CnnPolicy", "MultiInputPolicy"):
+        raise ValueError(
+            f"Unknown policy {policy!r}: MAML/ANIL offer 'MlpPolicy' only (or an ActorCriticPolicy subclass with a flat "
+            "features extractor). The inner loop evaluates the actor functionally, batched over tasks; SB3's CNN and "
+            "multi-input extractors are not supported."
         )
-        assert sampled is not None
-        chain = sampled[1]
-        if chain:
-            return AdaptedPolicy(self, {k: v[0] for k, v in chain[-1].items()}, task)
-        adapted, _ = self.functional.split(self.functional.parameters())
-        return AdaptedPolicy(self, {k: v.detach() for k, v in adapted.items()}, task)
+
+
+def _check_observation_space(space: spaces.Space) -> None:
+    if not isinstance(space, spaces.Box) or len(space.shape or ()) != 1:
+        raise ValueError(
+            f"MAML/ANIL take flat Box observations (MlpPolicy), got {space}. Image or dict observations are not supported: "
+            "flatten them in the env (gymnasium.wrappers.FlattenObservation)."
+        )
 
 
 def _check_loss_weights(weights: Sequence[float] | None, inner_steps: int) -> list[float]:
@@ -584,6 +524,6 @@ def _check_loss_weights(weights: Sequence[float] | None, inner_steps: int) -> li
 
 
 def _default_n_envs(env: Any, episodes_per_iteration: int) -> int:
-    from sb3_meta.vec_env.make import NATIVE_VEC_ENVS
+    from sb3_meta.vec_env import native_vec_env
 
-    return episodes_per_iteration if isinstance(env, str) and env in NATIVE_VEC_ENVS else 1
+    return episodes_per_iteration if isinstance(env, str) and native_vec_env(env) is not None else 1

@@ -7,7 +7,7 @@ from typing import Any, TypeVar
 
 import torch as th
 from stable_baselines3.common.policies import ActorCriticPolicy
-from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 
 from sb3_meta.common.buffers import EpisodeBatch
 from sb3_meta.common.checks import check_count, check_number, finite_update
@@ -33,28 +33,41 @@ class MetaPPO(MetaOnPolicyAlgorithm):
     :param kl_coef: weight of the KL penalty between pre- and post-update adapted policies (0: none)
     :param target_kl: stop the epochs early once the mean KL exceeds this (``None``: never)
     :param max_grad_norm: gradient clipping of the outer step
-    :param kwargs: see :class:`~sb3_meta.maml.base.MetaOnPolicyAlgorithm`
+    The other parameters are those of :class:`~sb3_meta.maml.base.MetaOnPolicyAlgorithm`.
     """
 
     def __init__(
         self,
         policy: str | type[ActorCriticPolicy],
         env: GymEnv | str,
-        learning_rate: float = 1e-3,
+        learning_rate: float | Schedule = 1e-3,
         meta_batch_size: int = 20,
         episodes_per_task: int = 10,
         inner_lr: float = 0.1,
         inner_steps: int = 1,
-        adapt: str = "all",
+        adapt_layers: str = "all",
         first_order: bool = False,
         learn_inner_lr: bool = False,
         inner_loss_weights: Sequence[float] | None = None,
+        test_inner_lr: float | Sequence[float] | None = None,
+        gamma: float = 0.99,
+        gae_lambda: float = 1.0,
+        normalize_advantage: bool = True,
+        baseline_reg: float = 1e-5,
+        sample_without_replacement: bool = False,
         n_epochs: int = 5,
         clip_range: float = 0.2,
         kl_coef: float = 0.0,
         target_kl: float | None = None,
         max_grad_norm: float = 0.5,
-        **kwargs: Any,
+        n_envs: int | None = None,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "cpu",
+        _init_setup_model: bool = True,
+        adapt: str | None = None,
     ) -> None:
         self.n_epochs = check_count("n_epochs", n_epochs)
         self.clip_range = check_number("clip_range", clip_range, positive=True)
@@ -69,11 +82,24 @@ class MetaPPO(MetaOnPolicyAlgorithm):
             episodes_per_task=episodes_per_task,
             inner_lr=inner_lr,
             inner_steps=inner_steps,
-            adapt=adapt,
+            adapt_layers=adapt_layers,
             first_order=first_order,
             learn_inner_lr=learn_inner_lr,
             inner_loss_weights=inner_loss_weights,
-            **kwargs,
+            test_inner_lr=test_inner_lr,
+            gamma=gamma,
+            gae_lambda=gae_lambda,
+            normalize_advantage=normalize_advantage,
+            baseline_reg=baseline_reg,
+            sample_without_replacement=sample_without_replacement,
+            n_envs=n_envs,
+            tensorboard_log=tensorboard_log,
+            policy_kwargs=policy_kwargs,
+            verbose=verbose,
+            seed=seed,
+            device=device,
+            _init_setup_model=_init_setup_model,
+            adapt=adapt,
         )
         self.max_grad_norm = max_grad_norm
 
@@ -86,34 +112,20 @@ class MetaPPO(MetaOnPolicyAlgorithm):
 
     def meta_update(self, batches: list[EpisodeBatch], chain: list[Params]) -> None:
         self._update_learning_rate(self.policy.optimizer)
-        _, shared = self.functional.split(self.functional.parameters())
-        with th.no_grad():
-            shared_old = {k: v.detach() for k, v in shared.items()}
-            old = [
-                self.functional.distribution_params(chain[k], shared_old, batches[k + 1].flat_observations())
-                for k in range(self.inner_steps)
-            ]
+        old = self._old_distributions(batches, chain)
         losses, kls, clip_fractions = [], [], []
         for _ in range(self.n_epochs):
             adapted_chain, shared = self.adapt_parameters(dict(self.functional.parameters()), batches[:-1], create_graph=True)
             loss = th.zeros((), device=self.device)
             kl_total = th.zeros((), device=self.device)
             clipped_total = 0.0
-            for step, weight in enumerate(self.inner_loss_weights):
-                if weight == 0:
-                    continue
-                batch = batches[step + 1]
-                assert batch.advantages is not None
-                dist = self.functional.distribution_params(adapted_chain[step], shared, batch.flat_observations())
-                actions, mask = batch.flat_actions(), batch.flat(batch.mask)
-                n = mask.sum()
-                ratio = th.exp(self.functional.log_prob(dist, actions) - self.functional.log_prob(old[step], actions))
-                advantages = batch.flat(batch.advantages)
+            for terms in self.post_adaptation_terms(adapted_chain, shared, batches, old):
+                ratio, advantages = terms.ratio, terms.advantages
                 clipped = th.min(ratio * advantages, th.clamp(ratio, 1 - self.clip_range, 1 + self.clip_range) * advantages)
-                kl = (self.functional.kl(old[step], dist) * mask).sum() / n
-                loss = loss + weight * (-(clipped * mask).sum() / n + self.kl_coef * kl)
-                kl_total = kl_total + weight * kl
-                clipped_total += weight * float((((ratio - 1).abs() > self.clip_range).float() * mask).sum() / n)
+                loss = loss + terms.weight * (-(clipped * terms.mask).sum() / terms.n + self.kl_coef * terms.kl)
+                kl_total = kl_total + terms.weight * terms.kl
+                clip_fraction = (((ratio - 1).abs() > self.clip_range).float() * terms.mask).sum() / terms.n
+                clipped_total += terms.weight * float(clip_fraction)
             self.policy.optimizer.zero_grad()
             loss.backward()
             if not finite_update(loss, self.meta_parameters(), "MetaPPO's outer step"):
@@ -130,10 +142,11 @@ class MetaPPO(MetaOnPolicyAlgorithm):
         if not losses:
             return
         self.logger.record("train/loss", losses[-1])
-        self.logger.record("train/kl", kls[-1])
+        self.logger.record("train/approx_kl", kls[-1])  # the exact mean KL of the adapted policies; PPO's name
         self.logger.record("train/clip_fraction", clip_fractions[-1])
         self.logger.record("train/n_epochs_done", len(losses))
         self.logger.record("train/learning_rate", self.policy.optimizer.param_groups[0]["lr"])
+        self.logger.record("train/clip_range", self.clip_range)
 
     def learn(
         self: SelfMetaPPO,

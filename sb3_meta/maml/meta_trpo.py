@@ -1,4 +1,4 @@
-"""MAML-TRPO (Finn et al., 2017) and ANIL-TRPO (``adapt="head"``, Raghu et al., 2020)."""
+"""MAML-TRPO (Finn et al., 2017) and ANIL-TRPO (``adapt_layers="head"``, Raghu et al., 2020)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import numpy as np
 import torch as th
 from sb3_contrib.common.utils import conjugate_gradient_solver, flat_grad
 from stable_baselines3.common.policies import ActorCriticPolicy
-from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
 from sb3_meta.common.buffers import EpisodeBatch
@@ -41,28 +41,42 @@ class MetaTRPO(MetaOnPolicyAlgorithm):
         (as TRPO sub-samples its Fisher-vector products; the gradient and the line search use every task).
         The default 0.25 learned as exact HVPs (1.0) did over 250 meta-iterations of MAML's 2D navigation at a third
         of the update time (docs/results.md, Table 4 section); at least one task always enters.
-    :param kwargs: see :class:`~sb3_meta.maml.base.MetaOnPolicyAlgorithm`
+    The other parameters are those of :class:`~sb3_meta.maml.base.MetaOnPolicyAlgorithm`.
     """
 
     def __init__(
         self,
         policy: str | type[ActorCriticPolicy],
         env: GymEnv | str,
+        learning_rate: float | Schedule = 1e-3,
         meta_batch_size: int = 20,
         episodes_per_task: int = 10,
         inner_lr: float = 0.1,
         inner_steps: int = 1,
-        adapt: str = "all",
+        adapt_layers: str = "all",
         first_order: bool = False,
         learn_inner_lr: bool = False,
         inner_loss_weights: Sequence[float] | None = None,
+        test_inner_lr: float | Sequence[float] | None = None,
+        gamma: float = 0.99,
+        gae_lambda: float = 1.0,
+        normalize_advantage: bool = True,
+        baseline_reg: float = 1e-5,
+        sample_without_replacement: bool = False,
         target_kl: float = 0.01,
         cg_max_steps: int = 10,
         cg_damping: float = 1e-5,
         line_search_shrinking_factor: float = 0.5,
         line_search_max_iter: int = 15,
         hvp_subsample: float = 0.25,
-        **kwargs: Any,
+        n_envs: int | None = None,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "cpu",
+        _init_setup_model: bool = True,
+        adapt: str | None = None,
     ) -> None:
         self.hvp_subsample = check_range("hvp_subsample", hvp_subsample, 0.0, 1.0, low_open=True)
         self.target_kl = check_number("target_kl", target_kl, positive=True)
@@ -75,19 +89,30 @@ class MetaTRPO(MetaOnPolicyAlgorithm):
         super().__init__(
             policy,
             env,
+            learning_rate=learning_rate,
             meta_batch_size=meta_batch_size,
             episodes_per_task=episodes_per_task,
             inner_lr=inner_lr,
             inner_steps=inner_steps,
-            adapt=adapt,
+            adapt_layers=adapt_layers,
             first_order=first_order,
             learn_inner_lr=learn_inner_lr,
             inner_loss_weights=inner_loss_weights,
-            **kwargs,
+            test_inner_lr=test_inner_lr,
+            gamma=gamma,
+            gae_lambda=gae_lambda,
+            normalize_advantage=normalize_advantage,
+            baseline_reg=baseline_reg,
+            sample_without_replacement=sample_without_replacement,
+            n_envs=n_envs,
+            tensorboard_log=tensorboard_log,
+            policy_kwargs=policy_kwargs,
+            verbose=verbose,
+            seed=seed,
+            device=device,
+            _init_setup_model=_init_setup_model,
+            adapt=adapt,
         )
-
-    def _weighted_steps(self) -> list[tuple[int, float]]:
-        return [(step, weight) for step, weight in enumerate(self.inner_loss_weights) if weight > 0]
 
     def outer_objective(
         self, chain: list[Params], shared: Params, batches: list[EpisodeBatch], old_dists: list[Any]
@@ -101,27 +126,10 @@ class MetaTRPO(MetaOnPolicyAlgorithm):
         """
         surrogate = th.zeros((), device=self.device)
         kl = th.zeros((), device=self.device)
-        for step, weight in self._weighted_steps():
-            batch = batches[step + 1]
-            assert batch.advantages is not None
-            dist = self.functional.distribution_params(chain[step], shared, batch.flat_observations())
-            log_prob = self.functional.log_prob(dist, batch.flat_actions())
-            old_log_prob = self.functional.log_prob(old_dists[step], batch.flat_actions())
-            mask = batch.flat(batch.mask)
-            n = mask.sum()
-            ratio = th.exp(log_prob - old_log_prob)
-            surrogate = surrogate + weight * (ratio * batch.flat(batch.advantages) * mask).sum() / n
-            kl = kl + weight * (self.functional.kl(old_dists[step], dist) * mask).sum() / n
+        for terms in self.post_adaptation_terms(chain, shared, batches, old_dists):
+            surrogate = surrogate + terms.weight * (terms.ratio * terms.advantages * terms.mask).sum() / terms.n
+            kl = kl + terms.weight * terms.kl
         return surrogate, kl
-
-    def _old_distributions(self, batches: list[EpisodeBatch], chain: list[Params]) -> list[Any]:
-        _, shared = self.functional.split(self.functional.parameters())
-        shared = {k: v.detach() for k, v in shared.items()}
-        with th.no_grad():
-            return [
-                self.functional.distribution_params(chain[step], shared, batches[step + 1].flat_observations())
-                for step in range(self.inner_steps)
-            ]
 
     def kl_hessian_vector_product(
         self,
@@ -234,11 +242,12 @@ class MetaTRPO(MetaOnPolicyAlgorithm):
                 vector_to_parameters(original, meta_params)
 
         self.logger.record("train/skipped_updates", self._skipped_updates)
-        self.logger.record("train/surrogate", old_surrogate)
-        self.logger.record("train/kl", new_kl if accepted else 0.0)
+        # sb3-contrib TRPO's names where they mean the same
+        self.logger.record("train/policy_objective", old_surrogate)
+        self.logger.record("train/kl_divergence_loss", new_kl if accepted else 0.0)
         self.logger.record("train/surrogate_improvement", improvement if accepted else 0.0)
         self.logger.record("train/line_search_steps", line_search_steps)
-        self.logger.record("train/line_search_success", float(accepted))
+        self.logger.record("train/is_line_search_success", float(accepted))
         self.logger.record("train/step_norm", float(coefficient * max_step * search_direction.norm()) if accepted else 0.0)
 
     def _skip_update(self, reason: str) -> None:
@@ -249,7 +258,7 @@ class MetaTRPO(MetaOnPolicyAlgorithm):
             stacklevel=3,
         )
         self.logger.record("train/skipped_updates", self._skipped_updates)
-        self.logger.record("train/line_search_success", 0.0)
+        self.logger.record("train/is_line_search_success", 0.0)
 
     def learn(
         self: SelfMetaTRPO,

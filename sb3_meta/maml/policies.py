@@ -1,9 +1,120 @@
-"""Policy aliases, as in SB3: MAML/ANIL adapt any ``ActorCriticPolicy``."""
+"""MAML/ANIL policies: SB3's ``ActorCriticPolicy`` as the meta-policy, and the adapted policies of a meta-test.
 
-from stable_baselines3.common.policies import ActorCriticCnnPolicy, ActorCriticPolicy, MultiInputActorCriticPolicy
+Only ``MlpPolicy`` is offered: the inner loop evaluates the actor functionally, batched over tasks, which
+SB3's CNN and multi-input extractors do not support; flat ``Box`` observations only.
+"""
 
-__all__ = ["CnnPolicy", "MlpPolicy", "MultiInputPolicy"]
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.policies import ActorCriticPolicy
+
+from sb3_meta.common.maml.functional import stack_parameters
+
+if TYPE_CHECKING:
+    from sb3_meta.maml.base import MetaOnPolicyAlgorithm
+
+__all__ = ["AdaptedPolicy", "MAMLTaskPolicies", "MlpPolicy"]
 
 MlpPolicy = ActorCriticPolicy
-CnnPolicy = ActorCriticCnnPolicy
-MultiInputPolicy = MultiInputActorCriticPolicy
+Params = dict[str, th.Tensor]
+
+
+class AdaptedPolicy:
+    """A policy adapted to one task: the meta-policy's modules evaluated with adapted parameters.
+
+    It has SB3's ``predict`` (SB3's ``PolicyPredictor``) and leaves the meta-parameters untouched.
+
+    :param model: the meta-trained model
+    :param adapted: the adapted parameters (one task, no leading dimension)
+    :param task: the task it was adapted to
+    """
+
+    def __init__(self, model: MetaOnPolicyAlgorithm, adapted: Params, task: Any = None) -> None:
+        self.model = model
+        self.adapted = {name: value.detach().unsqueeze(0) for name, value in adapted.items()}
+        self.task = task
+
+    @property
+    def parameters(self) -> Params:
+        """The adapted parameters (name -> tensor)."""
+        return {name: value[0] for name, value in self.adapted.items()}
+
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """Like SB3's ``predict``: an action (batch of actions) for ``observation``."""
+        policy = self.model.policy
+        obs_tensor, vectorized = policy.obs_to_tensor(observation)
+        functional = self.model.functional
+        _, shared = functional.split(functional.parameters())
+        with th.no_grad():
+            assert isinstance(obs_tensor, th.Tensor), "MAML/ANIL policies take Box observations"
+            dist = functional.distribution_params(self.adapted, shared, obs_tensor.float().unsqueeze(0))
+            actions = functional.sample(dist, deterministic)[0].cpu().numpy()
+        actions = self.model._clip_actions(actions)
+        if not vectorized:
+            actions = actions[0]
+        return actions, None
+
+
+class MAMLTaskPolicies:
+    """The policies of ``n_tasks`` tasks for the collector: θ for every task, or stacked adapted parameters.
+
+    Implements :class:`~sb3_meta.common.meta_learner.TaskPolicies`. The actor evaluates all sub-envs in one
+    batched forward: ``(1, n_envs, d)`` with θ, ``(n_envs, 1, d)`` with each sub-env's task parameters.
+
+    :param model: the meta-trained model
+    :param adapted: stacked adapted parameters (leading dimension ``n_tasks``), ``None`` for θ itself
+    :param n_tasks: the number of tasks (only needed with ``adapted=None``)
+    """
+
+    def __init__(self, model: MetaOnPolicyAlgorithm, adapted: Params | None, n_tasks: int | None = None) -> None:
+        self.model = model
+        self.adapted = None if adapted is None else {k: v.detach() for k, v in adapted.items()}
+        if self.adapted is not None:
+            n_tasks = next(iter(self.adapted.values())).shape[0]
+        if n_tasks is None:
+            raise ValueError("MAMLTaskPolicies needs n_tasks when adapted is None.")
+        self._n_tasks = n_tasks
+
+    @property
+    def n_tasks(self) -> int:
+        return self._n_tasks
+
+    def actor(self, assignment: np.ndarray, deterministic: bool) -> Any:
+        model = self.model
+        functional = model.functional
+        theta, shared = functional.split(functional.parameters())
+        shared = {name: value.detach() for name, value in shared.items()}
+        if self.adapted is None:
+            env_params, same_params = stack_parameters({k: v.detach() for k, v in theta.items()}, 1), True
+        else:
+            env_params, same_params = {k: v[assignment] for k, v in self.adapted.items()}, False
+        n_envs, action_shape = len(assignment), model.action_space.shape or ()
+
+        def act(obs: np.ndarray) -> np.ndarray:
+            obs_tensor = th.as_tensor(obs, device=model.device).float()
+            obs_tensor = obs_tensor.unsqueeze(0) if same_params else obs_tensor.unsqueeze(1)
+            with th.no_grad():
+                dist = functional.distribution_params(env_params, shared, obs_tensor)
+                actions = functional.sample(dist, deterministic)
+            return actions.reshape(n_envs, *action_shape).cpu().numpy()
+
+        return act
+
+    def predictor(self, index: int) -> AdaptedPolicy:
+        if not 0 <= index < self._n_tasks:
+            raise IndexError(f"task index {index} is out of range for {self._n_tasks} tasks.")
+        functional = self.model.functional
+        if self.adapted is None:
+            theta, _ = functional.split(functional.parameters())
+            return AdaptedPolicy(self.model, {k: v.detach() for k, v in theta.items()})
+        return AdaptedPolicy(self.model, {name: value[index] for name, value in self.adapted.items()})

@@ -1,10 +1,14 @@
-"""ML3: meta-learned loss functions (Bechtle et al., "Meta-Learning via Learned Loss") for regression, shaping and policies."""
+"""ML3: meta-learned loss functions (Bechtle et al., "Meta-Learning via Learned Loss") for regression, shaping and policies.
+
+The library: the loss networks, the bilevel trainer, and the learning problems with their tasks. The paper's
+experiments, which run them, are in :mod:`sb3_meta.ml3.experiments` (not part of this API).
+"""
 
 from sb3_meta.ml3.losses import LearnedLoss, PolicyLoss, RegressionLoss
 from sb3_meta.ml3.meta_trainer import MetaLossProblem, MetaLossTrainer
-from sb3_meta.ml3.policy import FitResult, PolicyLossProblem, fit_policy, policy_experiment, samples_to_fraction
-from sb3_meta.ml3.regression import RegressionProblem, RegressionTask, mlp, sine_experiment, sine_task, sine_test_tasks
-from sb3_meta.ml3.shaping import FrequencyProblem, FrequencyTask, frequency_task, loss_landscape, shaping_experiment
+from sb3_meta.ml3.policy import FitResult, PolicyLossProblem, fit_policy, samples_to_fraction
+from sb3_meta.ml3.regression import RegressionProblem, RegressionTask, mlp, sine_task, sine_test_tasks
+from sb3_meta.ml3.shaping import FrequencyProblem, FrequencyTask, frequency_task, loss_landscape
 
 __all__ = [
     "FitResult",
@@ -22,10 +26,7 @@ __all__ = [
     "frequency_task",
     "loss_landscape",
     "mlp",
-    "policy_experiment",
     "samples_to_fraction",
-    "shaping_experiment",
-    "sine_experiment",
     "sine_task",
     "sine_test_tasks",
 ]

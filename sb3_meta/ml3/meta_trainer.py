@@ -33,21 +33,9 @@ from sb3_meta.common.checks import check_count, check_number, finite_update
 from sb3_meta.common.maml.functional import sgd_step
 from sb3_meta.ml3.losses import LearnedLoss
 
-__all__ = ["MetaLossProblem", "MetaLossTrainer", "check_positive", "check_positive_int"]
+__all__ = ["MetaLossProblem", "MetaLossTrainer"]
 
 Params = dict[str, th.Tensor]
-
-
-def check_positive(**values: float) -> None:
-    """Raise a ``ValueError`` naming the first argument that is not a finite positive number."""
-    for name, value in values.items():
-        check_number(name, value, positive=True)
-
-
-def check_positive_int(**values: int) -> None:
-    """Raise a ``ValueError`` naming the first argument that is not a positive integer."""
-    for name, value in values.items():
-        check_count(name, value)
 
 
 class MetaLossProblem(ABC):
@@ -112,10 +100,12 @@ class MetaLossTrainer:
             raise TypeError(f"problem must be a MetaLossProblem, got {type(problem).__name__}.")
         if not isinstance(loss, LearnedLoss):
             raise TypeError(f"loss must be a LearnedLoss, got {type(loss).__name__}.")
-        check_positive(inner_lr=inner_lr, outer_lr=outer_lr)
-        check_positive_int(inner_steps=inner_steps, tasks_per_iteration=tasks_per_iteration)
+        check_number("inner_lr", inner_lr, positive=True)
+        check_number("outer_lr", outer_lr, positive=True)
+        check_count("inner_steps", inner_steps)
+        check_count("tasks_per_iteration", tasks_per_iteration)
         if max_grad_norm is not None:
-            check_positive(max_grad_norm=max_grad_norm)
+            check_number("max_grad_norm", max_grad_norm, positive=True)
         self.problem = problem
         self.loss = loss
         self.inner_lr = float(inner_lr)
@@ -209,7 +199,7 @@ class MetaLossTrainer:
         :param progress_bar: show a tqdm bar
         :param callback: ``callback(iteration, outer_loss)`` after each; returning ``False`` stops training
         """
-        check_positive_int(iterations=iterations)
+        check_count("iterations", iterations)
         values = []
         self.loss.train()
         for iteration in tqdm(range(iterations), disable=not progress_bar, desc="ML3 meta-train"):
@@ -247,9 +237,10 @@ class MetaLossTrainer:
         :param evaluate_every: record :meth:`MetaLossProblem.evaluate` every this many steps (and at 0)
         :return: final parameters and ``[metric at step 0, at evaluate_every, ...]``
         """
-        check_positive_int(steps=steps, evaluate_every=evaluate_every)
+        check_count("steps", steps)
+        check_count("evaluate_every", evaluate_every)
         lr = self.inner_lr if lr is None else lr
-        check_positive(lr=lr)
+        check_number("lr", lr, positive=True)
         current = (
             self._fresh(task) if params is None else {k: v.detach().clone().requires_grad_(True) for k, v in params.items()}
         )

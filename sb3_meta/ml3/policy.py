@@ -11,7 +11,8 @@ updated policy ``θ'`` (its gradient through ``θ'(φ)`` is the gradient of the 
 and Adam updates φ.
 
 :func:`fit_policy` trains any SB3 ``ActorCriticPolicy`` (a Gaussian one) in place on one task with a
-learned loss, or with the task loss (the vanilla policy gradient) when ``loss=None``.
+learned loss, or with the task loss (the vanilla policy gradient) when ``loss=None``. The paper's
+Navigation2D experiment is :func:`sb3_meta.ml3.experiments.policy_experiment`.
 """
 
 from __future__ import annotations
@@ -29,25 +30,29 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from tqdm.auto import tqdm
 
 from sb3_meta.common.buffers import Episode, EpisodeBatch, collect_episodes
-from sb3_meta.common.checks import finite_update
-from sb3_meta.common.maml.functional import PolicyFunctional, actor_parameter_names, stack_parameters
+from sb3_meta.common.checks import check_count, check_number, finite_update
+from sb3_meta.common.maml.functional import (
+    PolicyFunctional,
+    actor_parameter_names,
+    gaussian_log_prob,
+    policy_gradient_surrogate,
+    stack_parameters,
+)
 from sb3_meta.maml.policies import MlpPolicy
 from sb3_meta.ml3.losses import LearnedLoss, PolicyLoss
-from sb3_meta.ml3.meta_trainer import MetaLossProblem, MetaLossTrainer, check_positive, check_positive_int
+from sb3_meta.ml3.meta_trainer import MetaLossProblem
 from sb3_meta.vec_env import TaskVecEnv
 
 __all__ = [
     "FitResult",
     "PolicyLossProblem",
-    "collect_task_episodes",
     "fit_policy",
     "goal_of",
-    "policy_experiment",
     "samples_to_fraction",
 ]
 
 Params = dict[str, th.Tensor]
-Actor = Callable[[np.ndarray], np.ndarray]
+Distribution = Callable[[th.Tensor], tuple[th.Tensor, th.Tensor]]
 
 
 def goal_of(task: Any) -> np.ndarray:
@@ -57,20 +62,19 @@ def goal_of(task: Any) -> np.ndarray:
     return np.asarray(task.goal, dtype=np.float32)
 
 
-def collect_task_episodes(env: TaskVecEnv, task: Any, act: Actor, n_episodes: int) -> list[Episode]:
-    """``n_episodes`` complete episodes of ``task``, every sub-env of ``env`` acting with ``act``.
+def _sampled_episodes(
+    env: TaskVecEnv, task: Any, distribution: Distribution, n_episodes: int, device: th.device
+) -> list[Episode]:
+    """``n_episodes`` episodes of ``task`` on every sub-env of ``env`` (the package's collector), acting with
+    actions sampled from the Gaussian ``distribution(obs) -> (mean, log_std)`` evaluated on ``device``."""
 
-    Each sub-env contributes its first ``ceil(n_episodes / num_envs)`` episodes (so that short
-    episodes are not over-represented), the first ``n_episodes`` of them in sub-env order are kept.
+    def act(observations: np.ndarray) -> np.ndarray:
+        with th.no_grad():
+            mean, log_std = distribution(th.as_tensor(observations, device=device).float())
+            return (mean + th.randn_like(mean) * log_std.exp()).cpu().numpy()
 
-    :param env: a :class:`~sb3_meta.vec_env.TaskVecEnv`
-    :param task: the task every sub-env runs
-    :param act: ``act(observations (n_envs, d)) -> actions (n_envs, A)``
-    :param n_episodes: episodes to collect
-    """
-    check_positive_int(n_episodes=n_episodes)
     collected = collect_episodes(env, [task], n_episodes, lambda assignment: act)
-    assert collected is not None
+    assert collected is not None  # no on_step callback: collection is never stopped
     return collected[0][0]
 
 
@@ -110,7 +114,7 @@ class PolicyLossProblem(MetaLossProblem):
     ) -> None:
         if not isinstance(env, TaskVecEnv):
             raise TypeError(f"env must be a TaskVecEnv (e.g. sb3_meta.Navigation2DEnv(n_envs=10)), got {type(env).__name__}.")
-        check_positive_int(episodes_per_step=episodes_per_step)
+        check_count("episodes_per_step", episodes_per_step)
         if train_tasks is not None and len(train_tasks) == 0:
             raise ValueError("train_tasks is empty: give at least one meta-train task (or None to sample them).")
         self.env = env
@@ -146,13 +150,9 @@ class PolicyLossProblem(MetaLossProblem):
     def episodes(self, params: Params, task: Any) -> EpisodeBatch:
         """Episodes of ``task`` acted by the policy with ``params`` (sampled actions), with advantages."""
         detached = {name: value.detach() for name, value in params.items()}
-
-        def act(obs: np.ndarray) -> np.ndarray:
-            with th.no_grad():
-                mean, log_std = self.distribution(detached, th.as_tensor(obs).float())
-                return (mean + th.randn_like(mean) * log_std.exp()).numpy()
-
-        episodes = collect_task_episodes(self.env, task, act, self.episodes_per_step)
+        episodes = _sampled_episodes(
+            self.env, task, lambda obs: self.distribution(detached, obs), self.episodes_per_step, self.policy.device
+        )
         batch = EpisodeBatch.from_episodes([episodes])
         return batch.compute_advantages(self.gamma, self.gae_lambda, normalize=True)
 
@@ -170,34 +170,28 @@ class PolicyLossProblem(MetaLossProblem):
         return float(self.episodes(params, task).episode_returns().mean())
 
 
-def _gaussian_log_prob(mean: th.Tensor, log_std: th.Tensor, actions: th.Tensor) -> th.Tensor:
-    z = (actions - mean) * th.exp(-log_std)
-    return (-0.5 * z.pow(2) - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
-
-
 def learned_policy_loss(
     loss: PolicyLoss,
     batch: EpisodeBatch,
-    distribution: Callable[[th.Tensor], tuple[th.Tensor, th.Tensor]],
+    distribution: Distribution,
     goal: np.ndarray | None,
 ) -> th.Tensor:
     """``M_φ`` on the steps of ``batch`` (one task); ``distribution(obs) -> (mean, log_std)`` is the policy's."""
     obs, actions, mask = batch.flat_observations()[0], batch.flat_actions()[0], batch.flat(batch.mask)[0]
     mean, log_std = distribution(obs)
     std = log_std.exp().expand_as(mean)
-    log_prob = _gaussian_log_prob(mean, log_std, actions) if loss.policy_input == "action" else None
+    log_prob = gaussian_log_prob(mean, log_std, actions) if loss.policy_input == "action" else None
     returns = batch.flat(batch.returns)[0] if loss.use_returns and batch.returns is not None else None
     goal_tensor = None if not loss.goal_dim or goal is None else th.as_tensor(goal, dtype=mean.dtype)
     return loss.policy_loss(obs, mean, std, actions, log_prob, goal_tensor, returns, mask)
 
 
-def policy_gradient_loss(batch: EpisodeBatch, distribution: Callable[[th.Tensor], tuple[th.Tensor, th.Tensor]]) -> th.Tensor:
+def policy_gradient_loss(batch: EpisodeBatch, distribution: Distribution) -> th.Tensor:
     """The vanilla policy-gradient surrogate ``−mean(log π(a|s) Â)`` over the real steps of ``batch`` (one task)."""
     assert batch.advantages is not None
     obs, actions, mask = batch.flat_observations()[0], batch.flat_actions()[0], batch.flat(batch.mask)[0]
     mean, log_std = distribution(obs)
-    log_prob = _gaussian_log_prob(mean, log_std, actions)
-    return -(log_prob * batch.flat(batch.advantages)[0] * mask).sum() / mask.sum().clamp(min=1.0)
+    return policy_gradient_surrogate(gaussian_log_prob(mean, log_std, actions), batch.flat(batch.advantages)[0], mask)
 
 
 @dataclass
@@ -245,15 +239,15 @@ def fit_policy(
     policy = _check_policy(policy)
     if not isinstance(env, TaskVecEnv):
         raise TypeError(f"env must be a TaskVecEnv, got {type(env).__name__}.")
-    check_positive_int(steps=steps)
-    check_positive(lr=lr)
+    check_count("steps", steps)
+    check_number("lr", lr, positive=True)
     if loss is not None and not isinstance(loss, PolicyLoss):
         raise TypeError(f"loss must be a PolicyLoss or None (the task loss), got {type(loss).__name__}.")
     if optimizer not in ("sgd", "adam"):
         raise ValueError(f"Unknown optimizer {optimizer!r}: accepted values are 'sgd' and 'adam'.")
     task = env.get_tasks()[0] if task is None else task
     n_episodes = episodes_per_step or env.num_envs
-    check_positive_int(episodes_per_step=n_episodes)
+    check_count("episodes_per_step", n_episodes)
     names = actor_parameter_names(policy)
     named = dict(policy.named_parameters())
     params = [named[name] for name in names]
@@ -268,16 +262,11 @@ def fit_policy(
         assert log_std is not None
         return mean[0], log_std[0]
 
-    def act(obs: np.ndarray) -> np.ndarray:
-        with th.no_grad():
-            mean, log_std = distribution(th.as_tensor(obs, device=policy.device).float())
-            return (mean + th.randn_like(mean) * log_std.exp()).cpu().numpy()
-
     result = FitResult()
     samples = 0
     try:
         for step in tqdm(range(steps + 1), disable=not progress_bar, desc="fit_policy"):
-            episodes = collect_task_episodes(env, task, act, n_episodes)
+            episodes = _sampled_episodes(env, task, distribution, n_episodes, policy.device)
             samples += sum(len(e) for e in episodes)
             batch = EpisodeBatch.from_episodes([episodes], policy.device)
             result.returns.append(float(batch.episode_returns().mean()))
@@ -308,82 +297,3 @@ def samples_to_fraction(result: FitResult, start: float, final: float, fraction:
         if value >= threshold:
             return float(samples)
     return math.inf
-
-
-def policy_experiment(
-    seed: int = 0,
-    meta_iterations: int = 100,
-    inner_steps: int = 3,
-    inner_lr: float = 0.1,
-    outer_lr: float = 1e-3,
-    tasks_per_iteration: int = 2,
-    episodes_per_step: int = 10,
-    n_train_tasks: int = 20,
-    n_test_tasks: int = 10,
-    ml3_steps: int = 20,
-    task_loss_steps: int = 100,
-    task_loss_lr: float = 1e-2,
-    net_arch: Sequence[int] = (32, 32),
-    log_std_init: float = 0.0,
-    test_architectures: Sequence[Sequence[int]] = (),
-    max_episode_steps: int = 100,
-    progress_bar: bool = False,
-) -> dict[str, Any]:
-    """Meta-train a policy loss on train goals of Navigation2D and compare it with the task loss on held-out goals.
-
-    The task loss is the vanilla policy gradient with Adam (``task_loss_lr``); the learned loss trains the
-    same fresh policy with SGD at ``inner_lr``, as in meta-training. With ``test_architectures``, the
-    learned loss also trains policies of other hidden layer sizes (ML3 Fig. 4c/d). ``log_std_init`` is the
-    policies' initial log standard deviation (both losses start from the same policy).
-
-    :return: ``{"ml3": [FitResult per test goal], "task_loss": [...] (Adam), "task_loss_sgd": [...] (SGD at
-        ``inner_lr``, ML3's optimizer), "architectures": {arch: [FitResult]},
-        "loss": the PolicyLoss, "meta_train_loss": [...]}``
-    """
-    from sb3_meta.envs.constructors import Navigation2DEnv
-
-    th.manual_seed(seed)
-    env = Navigation2DEnv(n_envs=episodes_per_step, seed=seed, max_episode_steps=max_episode_steps)
-    tasks = env.venv.get_attr("task_distribution", indices=0)[0].to_finite(n_train_tasks, n_test_tasks, seed=seed)
-    policy_kwargs: dict[str, Any] = {"net_arch": list(net_arch), "log_std_init": log_std_init}
-    problem = PolicyLossProblem(env, tasks.split("train"), policy_kwargs, episodes_per_step)
-    obs_dim = int(np.prod(env.observation_space.shape or (1,)))
-    action_dim = int(np.prod(env.action_space.shape or (1,)))
-    loss = PolicyLoss(obs_dim, action_dim, goal_dim=2)
-    trainer = MetaLossTrainer(
-        problem,
-        loss,
-        inner_lr=inner_lr,
-        inner_steps=inner_steps,
-        outer_lr=outer_lr,
-        tasks_per_iteration=tasks_per_iteration,
-        average_over_steps=True,
-        seed=seed,
-    )
-    history = trainer.meta_train(meta_iterations, progress_bar=progress_bar)
-    results: dict[str, Any] = {
-        "ml3": [],
-        "task_loss": [],
-        "task_loss_sgd": [],
-        "architectures": {},
-        "loss": loss,
-        "meta_train_loss": history,
-    }
-    for architecture in [tuple(net_arch), *map(tuple, test_architectures)]:
-        results["architectures"][architecture] = []
-    for i, task in enumerate(tasks.split("test")):
-        th.manual_seed(seed * 1000 + i)
-        start = problem.make_policy()
-        state = {key: value.clone() for key, value in start.state_dict().items()}
-        results["ml3"].append(fit_policy(start, env, loss, ml3_steps, inner_lr, task))
-        start.load_state_dict(state)
-        results["task_loss"].append(fit_policy(start, env, None, task_loss_steps, task_loss_lr, task, optimizer="adam"))
-        start.load_state_dict(state)
-        results["task_loss_sgd"].append(fit_policy(start, env, None, task_loss_steps, inner_lr, task))
-        for arch in test_architectures:
-            other = MlpPolicy(
-                env.observation_space, env.action_space, lambda _: 0.0, **{**policy_kwargs, "net_arch": list(arch)}
-            )
-            results["architectures"][tuple(arch)].append(fit_policy(other, env, loss, ml3_steps, inner_lr, task))
-    results["architectures"][tuple(net_arch)] = results["ml3"]
-    return results

@@ -1,10 +1,11 @@
-"""ML3 for supervised regression: the sine experiment of Sec. IV-A1 and the appendix.
+"""ML3 for supervised regression: the problem and tasks of the sine experiment of Sec. IV-A1 and the appendix.
 
 Meta-train: a single task, 100 points of ``y = sin(x − π)``, ``x ∈ [−2, 2]``; the model (an MLP with
 two hidden layers of 40 units) is re-initialised every outer iteration, takes ``inner_steps`` SGD
 steps on the learned loss ``M_φ(ŷ, y)``, and the MSE of the updated model is the outer loss.
 Meta-test: 100 points of ``A sin(x − ω)``, ``A ~ U[0.2, 5]``, ``ω ~ U[−π, π]``; a fresh model trained
-by SGD on the learned loss is compared with one trained by SGD on the MSE.
+by SGD on the learned loss is compared with one trained by SGD on the MSE
+(:func:`sb3_meta.ml3.experiments.sine_experiment`).
 """
 
 from __future__ import annotations
@@ -19,14 +20,14 @@ import torch as th
 from torch import nn
 from torch.func import functional_call
 
-from sb3_meta.ml3.losses import LearnedLoss, RegressionLoss
-from sb3_meta.ml3.meta_trainer import MetaLossProblem, MetaLossTrainer, check_positive_int
+from sb3_meta.common.checks import check_count
+from sb3_meta.ml3.losses import LearnedLoss
+from sb3_meta.ml3.meta_trainer import MetaLossProblem
 
 __all__ = [
     "RegressionProblem",
     "RegressionTask",
     "mlp",
-    "sine_experiment",
     "sine_task",
     "sine_test_tasks",
 ]
@@ -58,7 +59,7 @@ def sine_task(
     rng: np.random.Generator | None = None,
 ) -> RegressionTask:
     """``n_points`` samples of ``y = amplitude · sin(x − phase)``, ``x`` uniform in ``x_range``."""
-    check_positive_int(n_points=n_points)
+    check_count("n_points", n_points)
     rng = rng or np.random.default_rng(0)
     x = rng.uniform(*x_range, size=(n_points, 1))
     y = amplitude * np.sin(x - phase)
@@ -75,7 +76,7 @@ def sine_test_tasks(
     n_points: int = 100,
 ) -> list[RegressionTask]:
     """The paper's meta-test tasks, ``A sin(x − ω)`` with ``A ~ U[0.2, 5]`` and ``ω ~ U[−π, π]``."""
-    check_positive_int(n_tasks=n_tasks)
+    check_count("n_tasks", n_tasks)
     return [
         sine_task(float(rng.uniform(*amplitude_range)), float(rng.uniform(*phase_range)), n_points, rng=rng)
         for _ in range(n_tasks)
@@ -134,48 +135,3 @@ class RegressionProblem(MetaLossProblem):
 
     def outer_loss(self, params: Params, task: Any) -> th.Tensor:
         return (self.predict(params, task.x) - task.y).pow(2).mean()
-
-
-def sine_experiment(
-    seed: int = 0,
-    meta_iterations: int = 2000,
-    inner_steps: int = 1,
-    inner_lr: float = 1e-3,
-    outer_lr: float = 1e-3,
-    multi_step: bool = False,
-    test_steps: int = 100,
-    n_test_tasks: int = 10,
-    loss_hidden_sizes: Sequence[int] = (50, 50),
-    progress_bar: bool = False,
-) -> dict[str, Any]:
-    """Meta-train a loss on ``sin(x − π)`` and compare it with the MSE on held-out ``A sin(x − ω)`` tasks.
-
-    The seed fixes the model and loss initialisations, the meta-train data and the test tasks. At
-    meta-test, both losses start every task from the same fresh model and take ``test_steps`` SGD steps
-    with step size ``inner_lr``.
-
-    :return: ``{"ml3": [final MSE per test task], "mse": [...], "ml3_curve": mean MSE per step, "mse_curve": ...,
-        "meta_train_loss": outer loss per iteration}``
-    """
-    th.manual_seed(seed)
-    rng = np.random.default_rng(seed)
-    problem = RegressionProblem(mlp(), [sine_task(1.0, math.pi, 100, rng=rng)])
-    loss = RegressionLoss(1, hidden_sizes=loss_hidden_sizes)
-    trainer = MetaLossTrainer(
-        problem, loss, inner_lr=inner_lr, inner_steps=inner_steps, outer_lr=outer_lr, multi_step=multi_step, seed=seed
-    )
-    history = trainer.meta_train(meta_iterations, progress_bar=progress_bar)
-    test_tasks = sine_test_tasks(n_test_tasks, np.random.default_rng(10_000 + seed))
-    curves: dict[str, list[list[float]]] = {"ml3": [], "mse": []}
-    for task in test_tasks:
-        initial = problem.initial_parameters(task)
-        curves["ml3"].append(trainer.fit(task, test_steps, "learned", params=initial)[1])
-        curves["mse"].append(trainer.fit(task, test_steps, None, params=initial)[1])
-    return {
-        "ml3": [curve[-1] for curve in curves["ml3"]],
-        "mse": [curve[-1] for curve in curves["mse"]],
-        "ml3_curve": np.mean(curves["ml3"], axis=0).tolist(),
-        "mse_curve": np.mean(curves["mse"], axis=0).tolist(),
-        "meta_train_loss": history,
-        "loss": loss,
-    }

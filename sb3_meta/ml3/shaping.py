@@ -5,7 +5,8 @@ landscape over ω has local minima (Parascandolo et al.), so gradient descent fr
 stalls. At meta-train time the true ν is known, and the *shaping loss* ``(ω − ν)²`` is the outer
 objective; the learned loss, which at meta-test sees only predictions and targets, learns a landscape
 whose descent leads to ν. Three losses are compared at meta-test: the MSE, an ML3 loss meta-trained
-with the MSE as outer objective, and an ML3 loss meta-trained with the shaping loss.
+with the MSE as outer objective, and an ML3 loss meta-trained with the shaping loss
+(:func:`sb3_meta.ml3.experiments.shaping_experiment`).
 """
 
 from __future__ import annotations
@@ -17,8 +18,9 @@ from typing import Any
 import numpy as np
 import torch as th
 
+from sb3_meta.common.checks import check_count
 from sb3_meta.ml3.losses import LearnedLoss, RegressionLoss
-from sb3_meta.ml3.meta_trainer import MetaLossProblem, MetaLossTrainer, check_positive_int
+from sb3_meta.ml3.meta_trainer import MetaLossProblem
 
 __all__ = [
     "LOSS_INPUTS",
@@ -27,7 +29,6 @@ __all__ = [
     "FrequencyTask",
     "frequency_task",
     "loss_landscape",
-    "shaping_experiment",
 ]
 
 Params = dict[str, th.Tensor]
@@ -56,7 +57,7 @@ def frequency_task(
     grid: bool = False,
 ) -> FrequencyTask:
     """``n_points`` samples of ``sin(νx)``, ``x`` uniform in ``x_range`` (or an even grid); the model starts at ``omega0``."""
-    check_positive_int(n_points=n_points)
+    check_count("n_points", n_points)
     if grid:
         x = th.linspace(*x_range, n_points).unsqueeze(-1)
     else:
@@ -96,7 +97,7 @@ class FrequencyProblem(MetaLossProblem):
         for name, (low, high) in (("nu_range", nu_range), ("omega0_range", omega0_range)):
             if not low <= high:
                 raise ValueError(f"{name} must be (low, high) with low <= high, got {(low, high)}.")
-        check_positive_int(n_points=n_points)
+        check_count("n_points", n_points)
         self.nu_range, self.omega0_range = nu_range, omega0_range
         self.n_points = n_points
         self.outer = outer_loss
@@ -149,64 +150,3 @@ def loss_landscape(
             params = {"omega": th.tensor([float(omega)])}
             values.append(float(problem.task_loss(params, task) if loss is None else problem.inner_loss(loss, params, task)))
     return np.asarray(values)
-
-
-def shaping_experiment(
-    seed: int = 0,
-    meta_iterations: int = 300,
-    inner_steps: int = 20,
-    inner_lr: float = 0.1,
-    outer_lr: float = 1e-3,
-    multi_step: bool = True,
-    test_steps: int = 100,
-    n_test_tasks: int = 100,
-    tolerance: float = 0.1,
-    nu_range: tuple[float, float] = (3.0, 6.0),
-    omega0_range: tuple[float, float] = (-3.0, 3.0),
-    n_points: int = 1000,
-    loss_sees_inputs: bool = False,
-    loss_input: str = "pointwise",
-    max_grad_norm: float | None = None,
-    tasks_per_iteration: int = 1,
-    loss_hidden_sizes: Sequence[int] = (50, 50),
-    progress_bar: bool = False,
-) -> dict[str, Any]:
-    """Meta-train an ML3 loss with the MSE and one with the shaping loss, and compare them with the MSE.
-
-    Every held-out task (ν and ω₀ drawn from the same ranges with another seed) is fitted with
-    ``test_steps`` SGD steps of step size ``inner_lr`` by each loss.
-
-    :return: ``{"success": {loss: fraction of tasks with |ω − ν| < tolerance}, "final_error": {loss: [|ω − ν|]},
-        "losses": {"ml3_mse": ..., "ml3_shaped": ...}, "problem": ..., "test_tasks": [...]}``
-    """
-    results: dict[str, Any] = {"success": {}, "final_error": {}, "losses": {}, "meta_train_loss": {}}
-    problem = None
-    for name, outer in (("ml3_mse", "mse"), ("ml3_shaped", "shaping")):
-        th.manual_seed(seed)
-        problem = FrequencyProblem(nu_range, omega0_range, n_points, outer, loss_sees_inputs, loss_input)
-        loss = problem.make_loss(loss_hidden_sizes)
-        trainer = MetaLossTrainer(
-            problem,
-            loss,
-            inner_lr=inner_lr,
-            inner_steps=inner_steps,
-            outer_lr=outer_lr,
-            multi_step=multi_step,
-            max_grad_norm=max_grad_norm,
-            tasks_per_iteration=tasks_per_iteration,
-            seed=seed,
-        )
-        results["meta_train_loss"][name] = trainer.meta_train(meta_iterations, progress_bar=progress_bar)
-        results["losses"][name] = loss
-    assert problem is not None
-    test_rng = np.random.default_rng(10_000 + seed)
-    test_tasks = problem.sample_tasks(n_test_tasks, test_rng)
-    trainer = MetaLossTrainer(problem, results["losses"]["ml3_shaped"], inner_lr=inner_lr)
-    for name in ("mse", "ml3_mse", "ml3_shaped"):
-        loss_arg = None if name == "mse" else results["losses"][name]
-        errors = [trainer.fit(task, test_steps, loss_arg, evaluate_every=test_steps)[1][-1] for task in test_tasks]
-        results["final_error"][name] = errors
-        results["success"][name] = float(np.mean(np.asarray(errors) < tolerance))
-    results["problem"] = problem
-    results["test_tasks"] = test_tasks
-    return results

@@ -2,11 +2,7 @@
 
 from __future__ import annotations
 
-import copy
-import warnings
-from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -18,75 +14,23 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.utils import get_parameters_by_name, polyak_update
-from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
-from torch import nn
+from stable_baselines3.common.utils import polyak_update
+from stable_baselines3.common.vec_env import VecEnv
 from torch.nn import functional as F
 
-from sb3_meta.common.buffers import Episode, EpisodeBatch
-from sb3_meta.common.checks import check_count, check_number, check_range, check_spaces_match, finite_update
+from sb3_meta.common.checks import check_count, check_number, check_range, finite_update
 from sb3_meta.common.save_util import AtomicSaveLoadMixin
+from sb3_meta.mql.adaptation import MQLAdaptationMixin, ParameterSnapshot
 from sb3_meta.mql.buffers import ContextReplayBuffer, ContextReplayBufferSamples
 from sb3_meta.mql.policies import ContextActor, ContextCritic, MlpPolicy, MQLPolicy, fused_contexts
-from sb3_meta.mql.propensity import (
-    LogisticRegression,
-    effective_sample_size,
-    fit_logistic_regression,
-    propensity_weights,
-    proximal_coefficient,
-)
 from sb3_meta.vec_env import TaskVecEnv, as_task_vec_env, get_task_vec_env
 
-__all__ = ["MQL", "ParameterSnapshot", "Trajectory"]
+__all__ = ["MQL"]
 
 SelfMQL = TypeVar("SelfMQL", bound="MQL")
 
-#: Task id under which transitions of a task being adapted to are stored.
-NEW_TASK_ID = -2
 
-
-class ParameterSnapshot(nn.Module):
-    """Frozen copies of named parameters (θ_meta), kept as buffers so that they travel in ``save``/``load``.
-
-    :param parameters: name -> tensor
-    """
-
-    def __init__(self, parameters: dict[str, th.Tensor]) -> None:
-        super().__init__()
-        self.names = list(parameters)
-        for name, value in parameters.items():
-            self.register_buffer(name.replace(".", "__"), value.detach().clone())
-
-    def get(self, name: str) -> th.Tensor:
-        return getattr(self, name.replace(".", "__"))
-
-    def squared_distance(self, module: nn.Module, prefix: str) -> th.Tensor:
-        """``Σ ‖θ − θ_meta‖²`` over the parameters of ``module`` stored under ``prefix``."""
-        terms = [(param - self.get(f"{prefix}.{name}")).pow(2).sum() for name, param in module.named_parameters()]
-        return th.stack(terms).sum()
-
-
-@dataclass
-class Trajectory:
-    """One complete episode as transitions (actions scaled to [-1, 1] as the replay buffer stores them)."""
-
-    observations: np.ndarray
-    next_observations: np.ndarray
-    actions: np.ndarray
-    env_actions: np.ndarray
-    rewards: np.ndarray
-    dones: np.ndarray
-    timeouts: np.ndarray
-    success: bool
-
-    def __len__(self) -> int:
-        return len(self.rewards)
-
-    def episode(self) -> Episode:
-        return Episode(self.observations, self.env_actions, self.rewards.astype(np.float32), self.success)
-
-
-class MQL(AtomicSaveLoadMixin, TD3):
+class MQL(MQLAdaptationMixin, AtomicSaveLoadMixin, TD3):
     """Meta-Q-Learning (MQL) and TD3-context.
 
     TD3 whose actor ``[s, z] → a`` and twin critics ``[s, a, z] → Q`` are conditioned on a context ``z``: the
@@ -100,11 +44,11 @@ class MQL(AtomicSaveLoadMixin, TD3):
 
     Paper: https://arxiv.org/abs/1910.00125 (Fakoor, Chaudhari, Soatto, Smola; ICLR 2020)
 
-    Task handling: when a sub-env's episode ends it gets a fresh train task. SB3's auto-reset has then
-    already started the next episode on the old task, so for ``DummyVecEnv`` / ``SubprocVecEnv`` sub-envs the
-    sub-env is reset once more right away (the auto-reset's first state is discarded) and every episode runs
-    on the task it is tagged with; ``Navigation2DVecEnv`` applies tasks at once. For any other VecEnv the
-    new task starts at the sub-env's next reset, one episode late (and that episode's tag is off by one).
+    Task handling: while training, the TaskVecEnv gives a sub-env a fresh train task whenever its episode ends
+    (``TaskVecEnv(resample="episode")``, which MQL sets on its env; see :class:`~sb3_meta.vec_env.TaskVecEnv`
+    for how each kind of VecEnv starts the new task). Adaptation and the meta-test are in
+    :class:`~sb3_meta.mql.adaptation.MQLAdaptationMixin`: ``adapt()`` returns a
+    :class:`~sb3_meta.mql.adaptation.ContextPolicy` whose ``model`` is the adapted MQL.
 
     :param policy: ``"MlpPolicy"`` or an :class:`~sb3_meta.mql.policies.MQLPolicy` subclass
     :param env: a task distribution (TaskVecEnv, VecEnv of MetaEnvs, MetaEnv, or a registered id)
@@ -290,7 +234,6 @@ class MQL(AtomicSaveLoadMixin, TD3):
     # Set-up, save, load
     def _setup_model(self) -> None:
         super()._setup_model()
-        self._task_rng = getattr(self, "_task_rng", None) or np.random.default_rng(self.seed)
         #: task id -> task, for the tasks that still have transitions in the replay buffer (or run in a sub-env)
         self.seen_tasks: dict[int, Any] = dict(getattr(self, "seen_tasks", None) or {})
         self._next_task_id: int = getattr(self, "_next_task_id", None) or max(self.seen_tasks, default=-1) + 1
@@ -298,6 +241,7 @@ class MQL(AtomicSaveLoadMixin, TD3):
         self._task_index: dict[Any, int] = {_task_key(task): i for i, task in self.seen_tasks.items()}
         self._env_task_ids = np.full(self.n_envs, -1, dtype=np.int64)
         self._history = np.zeros((self.n_envs, self.history_length, self.policy.history_dim), dtype=np.float32)
+        self._env_resets = -1  # the TaskVecEnv's reset count when this model last started its episodes
         if self.is_adapted:
             self.theta_meta = ParameterSnapshot(self._network_parameters())
 
@@ -337,18 +281,14 @@ class MQL(AtomicSaveLoadMixin, TD3):
         for task_id in [t for t in self.seen_tasks if t not in live]:
             self._task_index.pop(_task_key(self.seen_tasks.pop(task_id)), None)
 
-    def _assign_train_tasks(self, indices: Sequence[int]) -> None:
-        task_env = get_task_vec_env(self.env)
-        tasks = task_env.sample_tasks(len(indices), split="train", seed=int(self._task_rng.integers(2**31 - 1)))
-        for index, task in zip(indices, tasks):
-            task_env.set_tasks(task, indices=int(index))
-            self._env_task_ids[index] = self._task_id(task)
+    def _tag_tasks(self, indices: Sequence[int] | np.ndarray) -> None:
+        """Record the task ids of the sub-envs at ``indices`` (their tasks are the TaskVecEnv's)."""
+        tasks = get_task_vec_env(self.env).get_tasks()
+        for index in indices:
+            self._env_task_ids[index] = self._task_id(tasks[int(index)])
         if self.replay_buffer is not None:
             self.replay_buffer.current_task_ids[:] = self._env_task_ids
         self._forget_tasks_without_transitions()
-
-    def _resets_sub_envs(self) -> bool:
-        return isinstance(get_task_vec_env(self.env).venv, (DummyVecEnv, SubprocVecEnv))
 
     def _start_episodes(self, indices: Sequence[int] | np.ndarray, observations: np.ndarray) -> None:
         indices = np.asarray(indices, dtype=np.int64)
@@ -381,20 +321,32 @@ class MQL(AtomicSaveLoadMixin, TD3):
         tb_log_name: str = "run",
         progress_bar: bool = False,
     ) -> tuple[int, BaseCallback]:
-        fresh_episodes = reset_num_timesteps or self._last_obs is None
+        task_env = get_task_vec_env(self.env)
+        task_env.resample = "episode"  # a fresh train task at every episode end (the paper's multi-task training)
+        fresh_episodes = reset_num_timesteps or self._last_obs is None or task_env.reset_count != self._env_resets
+        own_reset = fresh_episodes and not reset_num_timesteps and self._last_obs is not None  # SB3 resets the others
         if fresh_episodes:
-            self._assign_train_tasks(range(self.n_envs))
+            task_env.set_tasks(task_env.sample_tasks(self.n_envs, split="train"))
         result = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
+        if own_reset:
+            self._last_obs = self.env.reset()  # type: ignore[assignment]
+            self._last_episode_starts = np.ones((self.n_envs,), dtype=bool)
         if fresh_episodes:
-            self._start_episodes(range(self.n_envs), self._last_obs)  # type: ignore[arg-type]
+            self._start_training_episodes()
         return result
 
+    def _start_training_episodes(self) -> None:
+        self._env_resets = get_task_vec_env(self.env).reset_count
+        self._tag_tasks(range(self.n_envs))
+        self._start_episodes(range(self.n_envs), self._last_obs)  # type: ignore[arg-type]
+
     def _restart_training_episodes(self) -> None:
-        """Hand every sub-env a fresh train task and restart its episode (after evaluating on the training env)."""
-        self._assign_train_tasks(range(self.n_envs))
+        """Hand every sub-env a fresh train task and restart its episode (after the env was used for evaluation)."""
+        task_env = get_task_vec_env(self.env)
+        task_env.set_tasks(task_env.sample_tasks(self.n_envs, split="train"))
         self._last_obs = self.env.reset()  # type: ignore[assignment]
         self._last_episode_starts = np.ones((self.n_envs,), dtype=bool)
-        self._start_episodes(range(self.n_envs), self._last_obs)  # type: ignore[arg-type]
+        self._start_training_episodes()
 
     def _sample_action(
         self, learning_starts: int, action_noise: ActionNoise | None = None, n_envs: int = 1
@@ -420,15 +372,13 @@ class MQL(AtomicSaveLoadMixin, TD3):
     ) -> None:
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
         self._history = self.update_history(self._history, buffer_action, reward, new_obs)  # type: ignore[arg-type]
-        done_envs = np.flatnonzero(dones)
-        if done_envs.size == 0:
+        if get_task_vec_env(self.env).reset_count != self._env_resets:
+            self._restart_training_episodes()  # a callback evaluated on the training env: its episodes are gone
             return
-        self._assign_train_tasks(done_envs.tolist())
-        self._last_obs = np.array(self._last_obs)  # a copy we may write the fresh first observations into
-        if self._resets_sub_envs():
-            for index in done_envs.tolist():
-                self._last_obs[index] = self.env.env_method("reset", indices=index)[0][0]  # type: ignore[index]
-        self._start_episodes(done_envs, self._last_obs[done_envs])  # type: ignore[index]
+        done_envs = np.flatnonzero(dones)
+        if done_envs.size:  # the TaskVecEnv has handed these sub-envs fresh tasks and started their episodes
+            self._tag_tasks(done_envs)
+            self._start_episodes(done_envs, np.asarray(self._last_obs)[done_envs])
 
     # TD3 updates
     def _gradient_step(
@@ -524,273 +474,6 @@ class MQL(AtomicSaveLoadMixin, TD3):
     ) -> SelfMQL:
         return super().learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar)
 
-    # Collection on given tasks (meta-test)
-    def collect_trajectories(
-        self,
-        env: TaskVecEnv,
-        tasks: Sequence[Any],
-        models: Sequence[MQL] | None = None,
-        n_episodes: int = 1,
-        deterministic: bool = True,
-    ) -> list[list[Trajectory]]:
-        """``n_episodes`` complete episodes of each task, task ``i`` acting with ``models[i]`` (default: this model).
-
-        Sub-envs are shared out among the tasks in rounds; each sub-env keeps its own history window.
-        Non-deterministic collection adds this model's ``action_noise`` (if any) to the actions.
-        """
-        models = list(models) if models is not None else [self] * len(tasks)
-        n_envs = env.num_envs
-        results: list[list[Trajectory]] = [[] for _ in tasks]
-        pending = list(range(len(tasks)))
-        while pending:
-            round_tasks = pending[:n_envs]
-            assignment = np.array([round_tasks[j % len(round_tasks)] for j in range(n_envs)])
-            get_task_vec_env(env).set_tasks([tasks[i] for i in assignment])
-            obs = np.asarray(env.reset())
-            history = self.policy.initial_history(obs)
-            steps: list[list[tuple[Any, ...]]] = [[] for _ in range(n_envs)]
-            success = np.zeros(n_envs, dtype=bool)
-            groups: dict[int, list[int]] = {}
-            for j, task_index in enumerate(assignment):
-                groups.setdefault(id(models[task_index]), []).append(j)
-            while any(len(results[i]) < n_episodes for i in round_tasks):
-                scaled = np.zeros((n_envs, *self.action_space.shape), dtype=np.float32)  # type: ignore[misc]
-                for members in groups.values():
-                    model = models[assignment[members[0]]]
-                    actions, _ = model.predict(obs[members], state=(history[members],), deterministic=True)
-                    scaled[members] = model.policy.scale_action(actions)
-                if not deterministic and self.action_noise is not None:
-                    scaled = np.clip(scaled + self.action_noise(), -1, 1)
-                env_actions = self.policy.unscale_action(scaled)
-                new_obs, rewards, dones, infos = env.step(env_actions)
-                new_obs = np.asarray(new_obs)
-                for j, info in enumerate(infos):
-                    success[j] |= bool(info.get("success", info.get("is_success", False)))
-                    next_obs = info["terminal_observation"] if dones[j] else new_obs[j]
-                    timeout = bool(info.get("TimeLimit.truncated", False))
-                    steps[j].append((obs[j], next_obs, scaled[j], env_actions[j], rewards[j], dones[j], timeout))
-                history = self.update_history(history, scaled, rewards, new_obs)
-                for j in map(int, np.flatnonzero(dones)):
-                    task_index = int(assignment[j])
-                    if len(results[task_index]) < n_episodes:
-                        results[task_index].append(_trajectory(steps[j], bool(success[j])))
-                    steps[j], success[j] = [], False
-                    history[j] = self.policy.initial_history(new_obs[j : j + 1])[0]
-                obs = new_obs
-            pending = [i for i in pending if len(results[i]) < n_episodes]
-        return results
-
-    # Adaptation
-    def _check_trained(self) -> None:
-        if self._n_updates == 0:
-            raise RuntimeError(
-                "MQL.adapt needs a meta-trained model: call learn() first (no gradient step has been taken yet)."
-            )
-        if self.replay_buffer is None or self.replay_buffer.size() == 0:
-            raise RuntimeError(
-                "MQL.adapt recycles the meta-training replay buffer, which is empty (SB3 does not save it with the model): "
-                "call model.load_replay_buffer(path) after loading, or train first."
-            )
-
-    def adapt(
-        self, env: GymEnv | None = None, task: Any = None, episodes: int | None = None, deterministic: bool = True
-    ) -> MQL:
-        """Adapt to ``task``: collect its episodes with the meta-trained policy, then run MQL's two adaptation phases.
-
-        Returns a new model; this one (θ_meta, its optimisers and replay buffer) is not changed. With
-        ``adaptation=False`` (TD3-context) returns this model itself.
-
-        :param env: the task distribution to collect on (default: the training env)
-        :param task: the task (default: the current task of the env's first sub-env)
-        :param episodes: new-task episodes (default ``episodes_per_task``)
-        :param deterministic: collect them without exploration noise
-        """
-        self._check_trained()
-        vec_env = self.env if env is None else as_task_vec_env(env, None, None)
-        check_spaces_match(vec_env, self)
-        task = get_task_vec_env(vec_env).get_tasks()[0] if task is None else task
-        episodes = self.episodes_per_task if episodes is None else check_count("episodes", episodes)
-        trajectories = self.collect_trajectories(vec_env, [task], None, episodes, deterministic)
-        if vec_env is self.env and self._last_obs is not None:
-            self._restart_training_episodes()
-        return self.adapt_to_trajectories(trajectories[0])
-
-    def propensity_features(self, data: ContextReplayBufferSamples) -> np.ndarray:
-        """Classifier features of transitions: the meta-trained actor's context ``z`` (and the observation)."""
-        parts = []
-        with th.no_grad():
-            if self.actor.context_encoder is not None:
-                parts.append(self.actor.context_encoder(data.histories))
-            if self.propensity_use_observations or self.actor.context_encoder is None:
-                parts.append(data.observations)
-        return th.cat(parts, dim=1).cpu().numpy()
-
-    def fit_propensity(self, new_data: ContextReplayBufferSamples) -> tuple[LogisticRegression, np.ndarray, int]:
-        """Fit the classifier on ``new_data`` against recent meta-train transitions.
-
-        :return: the classifier, β of the meta-train sample it saw, and that sample's size
-        """
-        n_new = len(new_data.rewards)
-        n_train = self.propensity_train_samples or n_new
-        train_data = self.replay_buffer.samples_at(*self.replay_buffer.sample_recent_indices(n_train))
-        new_features, train_features = self.propensity_features(new_data), self.propensity_features(train_data)
-        features = np.concatenate([new_features, train_features])
-        labels = np.concatenate([np.ones(n_new), np.zeros(n_train)])
-        classifier = fit_logistic_regression(features, labels, self.propensity_reg, self.propensity_max_iter)
-        beta = propensity_weights(classifier, train_features, n_new, n_train, self.beta_clip)
-        return classifier, beta, n_train
-
-    def _copy_for_adaptation(self) -> MQL:
-        adapted = copy.copy(self)
-        adapted.policy = copy.deepcopy(self.policy)
-        adapted._create_aliases()
-        adapted.actor_batch_norm_stats = get_parameters_by_name(adapted.actor, ["running_"])
-        adapted.critic_batch_norm_stats = get_parameters_by_name(adapted.critic, ["running_"])
-        adapted.actor_batch_norm_stats_target = get_parameters_by_name(adapted.actor_target, ["running_"])
-        adapted.critic_batch_norm_stats_target = get_parameters_by_name(adapted.critic_target, ["running_"])
-        lr = self.adaptation_learning_rate or self.lr_schedule(self._current_progress_remaining)
-        optimizer_kwargs = self.policy.optimizer_kwargs
-        adapted.actor.optimizer = self.policy.optimizer_class(adapted.actor.parameters(), lr=lr, **optimizer_kwargs)  # type: ignore[call-arg]
-        adapted.critic.optimizer = self.policy.optimizer_class(adapted.critic.parameters(), lr=lr, **optimizer_kwargs)  # type: ignore[call-arg]
-        adapted.theta_meta = ParameterSnapshot(self._network_parameters())
-        adapted.is_adapted = True
-        adapted._task_index = dict(self._task_index)
-        adapted.seen_tasks = dict(self.seen_tasks)
-        adapted._task_rng = copy.deepcopy(self._task_rng)
-        adapted._history = self._history.copy()
-        adapted._env_task_ids = self._env_task_ids.copy()
-        adapted._last_obs = None
-        adapted.ep_info_buffer = deque(self.ep_info_buffer or (), maxlen=self._stats_window_size)
-        adapted.ep_success_buffer = deque(self.ep_success_buffer or (), maxlen=self._stats_window_size)
-        adapted.action_noise = copy.deepcopy(self.action_noise)
-        return adapted
-
-    def adapt_to_trajectories(self, trajectories: Sequence[Trajectory]) -> MQL:
-        """MQL's adaptation (Fakoor et al. 2020, Sec. 4.2) on a new task's ``trajectories``; returns a new model.
-
-        1. fit the propensity classifier, β on meta-train transitions, ESS, λ (1 − ESS or ``proximal_coef``);
-        2. ``adaptation_new_steps`` TD3 steps on the new transitions;
-        3. ``adaptation_meta_steps`` TD3 steps on ``batch_size * adaptation_batch_multiplier`` meta-train
-           transitions weighted by β, with ``λ‖θ − θ_meta‖²`` on actor and critic.
-        """
-        if not self.adaptation:
-            return self
-        self._check_trained()
-        new_buffer = self._trajectory_buffer(trajectories)
-        n_new = new_buffer.size()
-        new_data = new_buffer.samples_at(np.arange(n_new), np.zeros(n_new, dtype=np.int64))
-        classifier, beta, n_train = self.fit_propensity(new_data)
-        ess = effective_sample_size(beta)
-        lam = proximal_coefficient(ess) if self.proximal_coef is None else float(self.proximal_coef)
-        adapted = self._copy_for_adaptation()
-        adapted.replay_buffer = new_buffer
-        adapted.policy.set_training_mode(True)
-        for _ in range(self.adaptation_new_steps):
-            adapted._gradient_step(new_buffer.sample(self.batch_size))  # type: ignore[arg-type]
-        meta_batch = self.batch_size * self.adaptation_batch_multiplier
-        weights_mean = []
-        for _ in range(self.adaptation_meta_steps):
-            data = self.replay_buffer.sample(meta_batch, env=self._vec_normalize_env)
-            batch_beta = propensity_weights(classifier, self.propensity_features(data), n_new, n_train, self.beta_clip)  # type: ignore[arg-type]
-            if self.normalize_beta:
-                batch_beta = batch_beta / max(batch_beta.mean(), 1e-8)
-            weights_mean.append(float(batch_beta.mean()))
-            weights = th.as_tensor(batch_beta, dtype=th.float32, device=self.device).reshape(-1, 1)
-            adapted._gradient_step(data, weights, lam)  # type: ignore[arg-type]
-        adapted.policy.set_training_mode(False)
-        adapted.adaptation_info = {
-            "ess": ess,
-            "proximal_coef": lam,
-            "beta_mean": float(beta.mean()),
-            "beta_max": float(beta.max()),
-            "batch_beta_mean": float(np.mean(weights_mean)) if weights_mean else float("nan"),
-            "n_new_transitions": float(n_new),
-            "classifier_iterations": float(classifier.n_iterations),
-        }
-        if getattr(self, "_logger", None) is not None:  # a loaded model has no logger before learn()
-            for key, value in adapted.adaptation_info.items():
-                self.logger.record(f"adapt/{key}", value)
-        return adapted
-
-    def _trajectory_buffer(self, trajectories: Sequence[Trajectory]) -> ContextReplayBuffer:
-        size = sum(len(t) for t in trajectories)
-        if size == 0:
-            raise ValueError("Cannot adapt on no transitions: collect at least one step of the new task.")
-        buffer = ContextReplayBuffer(
-            size,
-            self.observation_space,
-            self.action_space,
-            device=self.device,
-            history_length=self.replay_buffer.history_length,
-        )
-        buffer.current_task_ids[:] = NEW_TASK_ID
-        for trajectory in trajectories:
-            buffer.start_episodes()
-            for t in range(len(trajectory)):
-                info = {"TimeLimit.truncated": bool(trajectory.timeouts[t])}
-                buffer.add(
-                    trajectory.observations[t : t + 1],
-                    trajectory.next_observations[t : t + 1],
-                    trajectory.actions[t : t + 1],
-                    trajectory.rewards[t : t + 1],
-                    trajectory.dones[t : t + 1],
-                    [info],
-                )
-        return buffer
-
-    def sample_adaptation(
-        self,
-        tasks: Sequence[Any],
-        n_steps: int = 1,
-        env: VecEnv | None = None,
-        episodes: int | None = None,
-        collect_final: bool = True,
-        deterministic: bool = True,
-        inner_lr: Any = None,
-        batch_timesteps: int | None = None,
-    ) -> tuple[list[EpisodeBatch], list[list[MQL]]]:
-        """The meta-test protocol of :func:`~sb3_meta.common.evaluation.evaluate_adaptation`.
-
-        Round 0 collects ``episodes`` episodes per task with the meta-trained policy (with its context);
-        round ``k`` adapts the meta-trained model on all episodes of rounds ``< k`` and collects with it.
-        Before any training (or with ``adaptation=False``) the later rounds reuse the meta-trained policy
-        (with a warning in the first case).
-
-        :return: ``batches[k]`` (an :class:`EpisodeBatch` per round) and ``chain[k-1]`` (the adapted models)
-        """
-        vec_env = self.env if env is None else as_task_vec_env(env, None, None)
-        check_spaces_match(vec_env, self)
-        if inner_lr is not None:
-            raise ValueError("inner_lr does not apply to MQL, which adapts by propensity-weighted TD3 steps.")
-        if batch_timesteps is not None:
-            raise ValueError("MQL's meta-test protocol collects whole episodes: use episodes_per_task, not batch_timesteps.")
-        n_steps = check_count("n_steps", n_steps, minimum=0)
-        if len(tasks) == 0:
-            raise ValueError("sample_adaptation needs at least one task, got none.")
-        episodes = self.episodes_per_task if episodes is None else check_count("episodes", episodes)
-        can_adapt = (
-            self.adaptation and self._n_updates > 0 and self.replay_buffer is not None and self.replay_buffer.size() > 0
-        )
-        if self.adaptation and not can_adapt and n_steps > 0:
-            warnings.warn("MQL has not been trained yet: the evaluation's adapted rounds reuse the meta-trained policy.")
-        models: list[MQL] = [self] * len(tasks)
-        collected: list[list[Trajectory]] = [[] for _ in tasks]
-        batches: list[EpisodeBatch] = []
-        chain: list[list[MQL]] = []
-        for step in range(n_steps + 1):
-            if step == n_steps and not collect_final:
-                break
-            trajectories = self.collect_trajectories(vec_env, tasks, models, episodes, deterministic)
-            batches.append(EpisodeBatch.from_episodes([[t.episode() for t in ts] for ts in trajectories], self.device))
-            for i, task_trajectories in enumerate(trajectories):
-                collected[i].extend(task_trajectories)
-            if step < n_steps:
-                models = [self.adapt_to_trajectories(ts) if can_adapt else self for ts in collected]
-                chain.append(models)
-        if vec_env is self.env and self._last_obs is not None:
-            self._restart_training_episodes()
-        return batches, chain
-
 
 def _task_key(task: Any) -> Any:
     try:
@@ -798,20 +481,6 @@ def _task_key(task: Any) -> Any:
         return task
     except TypeError:  # an unhashable task: tag it by its printed form
         return repr(task)
-
-
-def _trajectory(steps: list[tuple[Any, ...]], success: bool) -> Trajectory:
-    obs, next_obs, actions, env_actions, rewards, dones, timeouts = zip(*steps)
-    return Trajectory(
-        np.asarray(obs, dtype=np.float32),
-        np.asarray(next_obs, dtype=np.float32),
-        np.asarray(actions, dtype=np.float32),
-        np.asarray(env_actions, dtype=np.float32),
-        np.asarray(rewards, dtype=np.float32),
-        np.asarray(dones, dtype=np.float32),
-        np.asarray(timeouts, dtype=np.float32),
-        success,
-    )
 
 
 def _check_spaces(env: VecEnv) -> None:

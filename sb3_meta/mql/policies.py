@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from typing import Any
 
@@ -13,6 +14,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, Flatten
 from stable_baselines3.common.type_aliases import Schedule
 from stable_baselines3.td3.policies import Actor, TD3Policy
 from torch import nn
+from torch.func import functional_call
 
 from sb3_meta.mql.buffers import history_dim
 
@@ -68,8 +70,16 @@ def fused_contexts(
     bias_ih = th.cat([row for gate in range(3) for row in gate_rows(2, gate)])
     bias_hh = th.cat([row for gate in range(3) for row in gate_rows(3, gate)])
     initial = history.new_zeros(1, history.shape[0], sum(sizes))
-    _, hidden = th.gru(history, initial, [weight_ih, weight_hh, bias_ih, bias_hh], True, 1, 0.0, False, False, True)
+    stacked = _stacked_gru(grus[0].input_size, sum(sizes))
+    stacked_weights = {"weight_ih_l0": weight_ih, "weight_hh_l0": weight_hh, "bias_ih_l0": bias_ih, "bias_hh_l0": bias_hh}
+    _, hidden = functional_call(stacked, stacked_weights, (history, initial))
     return list(th.split(hidden[-1], sizes, dim=1))
+
+
+@functools.cache
+def _stacked_gru(input_size: int, hidden_size: int) -> nn.GRU:
+    """A GRU module of the stacked size, run with the stacked weights through ``torch.func.functional_call``."""
+    return nn.GRU(input_size, hidden_size, batch_first=True)
 
 
 class ContextActor(Actor):

@@ -1,6 +1,14 @@
 """Task-sampling VecEnvs."""
 
-from sb3_meta.vec_env.make import as_task_vec_env, make_meta_vec_env
+from sb3_meta.vec_env.make import as_task_vec_env, make_meta_vec_env, native_vec_env
 from sb3_meta.vec_env.task_vec_env import EpisodeRecord, TaskVecEnv, check_meta_vec_env, get_task_vec_env
 
-__all__ = ["EpisodeRecord", "TaskVecEnv", "as_task_vec_env", "check_meta_vec_env", "get_task_vec_env", "make_meta_vec_env"]
+__all__ = [
+    "EpisodeRecord",
+    "TaskVecEnv",
+    "as_task_vec_env",
+    "check_meta_vec_env",
+    "get_task_vec_env",
+    "make_meta_vec_env",
+    "native_vec_env",
+]

@@ -1,41 +1,69 @@
-"""``make_meta_vec_env``: a :class:`TaskVecEnv` over ``n_envs`` copies of a task family, tasks assigned."""
+"""``make_meta_vec_env``: a :class:`TaskVecEnv` over ``n_envs`` copies of a task family, tasks assigned.
+
+This layer knows no task family: it reads the gymnasium spec of an id and the env class (or factory)
+the spec's entry point names. A family says how it wants to be vectorized with class attributes of
+that env class, which :func:`native_vec_env` and :func:`make_meta_vec_env` read:
+
+* ``native_vec_env``: a natively vectorized ``VecEnv`` class (e.g. ``Navigation2DVecEnv``), built as
+  ``native_vec_env(n_envs=n_envs, **env_kwargs)`` when no ``vec_env_cls`` is given. It must implement SB3's
+  ``VecEnv`` and route ``env_method("sample_tasks" | "set_task" | "get_task", ..., indices=i)`` to sub-env ``i``.
+* ``constructor_seeds_tasks``: ``True`` when the constructor's ``seed`` argument draws the task set (MetaWorld's
+  benchmarks); ``make_meta_vec_env`` then passes its ``seed`` there.
+
+Keeping these on the class keeps a family's whole description in one place (its class and its one
+registry entry) and works for any gymnasium id whose entry point declares them.
+"""
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from typing import Any, cast
 
 import gymnasium as gym
+from gymnasium.envs.registration import EnvSpec, load_env_creator
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper, VecNormalize, unwrap_vec_wrapper
 
 from sb3_meta.common.checks import check_count
 from sb3_meta.common.tasks import is_meta_env
 from sb3_meta.vec_env.task_vec_env import TaskVecEnv, check_meta_vec_env
 
-__all__ = ["NATIVE_VEC_ENVS", "as_task_vec_env", "make_meta_vec_env"]
-
-#: Env ids that have a natively vectorized VecEnv, used when ``vec_env_cls`` is not given.
-NATIVE_VEC_ENVS: dict[str, str] = {"sb3_meta/Navigation2D-v0": "sb3_meta.envs.navigation:Navigation2DVecEnv"}
+__all__ = ["as_task_vec_env", "make_meta_vec_env", "native_vec_env"]
 
 
-def _load(entry_point: str) -> Any:
-    module_name, attr = entry_point.split(":")
-    module = __import__(module_name, fromlist=[attr])
-    return getattr(module, attr)
+def _env_creator(spec: EnvSpec) -> Any:
+    """The env class or factory ``spec``'s entry point names (importing its module, as ``gym.make`` would)."""
+    entry_point = spec.entry_point
+    return load_env_creator(entry_point) if isinstance(entry_point, str) else entry_point
+
+
+def native_vec_env(env_id: str) -> Callable[..., VecEnv] | None:
+    """The natively vectorized VecEnv the family of ``env_id`` declares, or ``None`` (also for an unknown id).
+
+    A family declares it as the ``native_vec_env`` class attribute of the env class its gymnasium id
+    makes; :func:`make_meta_vec_env` builds it as ``native_vec_env(n_envs=n_envs, **env_kwargs)`` when
+    no ``vec_env_cls`` is given. Asking imports the module of the id's entry point.
+
+    :param env_id: a registered gymnasium id, e.g. ``"sb3_meta/Navigation2D-v0"``
+    """
+    if env_id not in gym.registry:
+        return None
+    return getattr(_env_creator(gym.spec(env_id)), "native_vec_env", None)
 
 
 class _EnvFactory:
-    """A picklable ``gym.make`` call that registers sb3_meta's ids first (``SubprocVecEnv`` workers start bare)."""
+    """A picklable ``gym.make`` of a resolved spec.
 
-    def __init__(self, env_id: str, env_kwargs: dict[str, Any]) -> None:
-        self.env_id = env_id
+    The spec itself travels (not the id), so ``SubprocVecEnv`` workers need no registration: ``gym.make``
+    imports the spec's entry point, as it does for a ``"module:Class"`` string.
+    """
+
+    def __init__(self, spec: EnvSpec, env_kwargs: dict[str, Any]) -> None:
+        self.spec = spec
         self.env_kwargs = env_kwargs
 
     def __call__(self) -> gym.Env:
-        from sb3_meta.envs.registration import register_envs
-
-        register_envs()
-        spec = gym.spec(self.env_id)
+        spec = self.spec
         kwargs = dict(self.env_kwargs)
         if spec.max_episode_steps is None and "max_episode_steps" in kwargs:
             # The env truncates itself (Navigation2D, MetaWorld): its constructor takes (and checks) the horizon,
@@ -60,31 +88,31 @@ def make_meta_vec_env(
     :param env_id: a registered gymnasium id of a task family, e.g. ``"sb3_meta/HalfCheetahDir-v0"``
     :param n_envs: number of sub-environments (at least 1)
     :param split: the split tasks are sampled from (``"train"`` or ``"test"``)
-    :param seed: seeds the task sampler and the sub-envs' resets (and MetaWorld's goals, unless ``env_kwargs``
-        has its own ``seed``)
+    :param seed: seeds the task sampler and the sub-envs' resets (and the task set of a family whose
+        constructor's ``seed`` draws it, such as MetaWorld's goals, unless ``env_kwargs`` has its own ``seed``)
     :param vec_env_cls: ``DummyVecEnv``, ``SubprocVecEnv``...; ``None`` picks the family's native VecEnv
-        if it has one (Navigation2D), else ``DummyVecEnv``
+        if it declares one (:func:`native_vec_env`; Navigation2D does), else ``DummyVecEnv``
     :param env_kwargs: keyword arguments of the env's constructor
     :param vec_env_kwargs: keyword arguments of ``vec_env_cls``
     :param monitor_filename: a ``VecMonitor`` CSV log, ``None`` for none
     :param check_finite: stop with a ``ValueError`` at a non-finite observation or reward (SB3's ``VecCheckNan``)
     """
     n_envs = check_count("n_envs", n_envs)
-    from sb3_meta.envs.registration import register_envs
-
-    register_envs()
     if env_id not in gym.registry:
         known = sorted(i for i in gym.registry if i.startswith("sb3_meta/"))
         raise ValueError(f"Unknown env id {env_id!r}. sb3_meta's ids: {', '.join(known)}.")
+    spec = gym.spec(env_id)
+    creator = _env_creator(spec)
     env_kwargs = dict(env_kwargs or {})
-    if seed is not None and "seed" not in env_kwargs and _seeds_its_tasks(env_id):
-        env_kwargs["seed"] = seed  # MetaWorld draws its goals when the benchmark is built: the seed must fix them
+    if seed is not None and "seed" not in env_kwargs and getattr(creator, "constructor_seeds_tasks", False):
+        env_kwargs["seed"] = seed  # e.g. MetaWorld draws its goals when the benchmark is built: the seed must fix them
+    native = getattr(creator, "native_vec_env", None)
     venv: VecEnv
-    if vec_env_cls is None and env_id in NATIVE_VEC_ENVS:
-        venv = _load(NATIVE_VEC_ENVS[env_id])(n_envs=n_envs, **env_kwargs)
+    if vec_env_cls is None and native is not None:
+        venv = native(n_envs=n_envs, **env_kwargs)
     else:
         vec_env_cls = vec_env_cls or DummyVecEnv
-        factories = [_EnvFactory(env_id, env_kwargs) for _ in range(n_envs)]
+        factories = [_EnvFactory(spec, env_kwargs) for _ in range(n_envs)]
         venv = vec_env_cls(factories, **(vec_env_kwargs or {}))  # type: ignore[call-arg, arg-type]
     if seed is not None:
         venv.seed(seed)
@@ -92,12 +120,6 @@ def make_meta_vec_env(
     env.set_tasks(env.sample_tasks(n_envs))
     env.reset()
     return env
-
-
-def _seeds_its_tasks(env_id: str) -> bool:
-    """Whether the env's constructor takes a ``seed`` that fixes its task set (MetaWorld's benchmarks)."""
-    entry_point = gym.spec(env_id).entry_point
-    return isinstance(entry_point, str) and entry_point.startswith("sb3_meta.envs.metaworld:")
 
 
 def as_task_vec_env(env: Any, n_envs: int | None, seed: int | None) -> TaskVecEnv:

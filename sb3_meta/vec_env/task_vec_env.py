@@ -4,14 +4,13 @@ from __future__ import annotations
 
 import contextlib
 import math
-import time
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, cast
 
 import numpy as np
-from stable_baselines3.common.vec_env import VecEnv, VecMonitor, unwrap_vec_wrapper
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecMonitor, unwrap_vec_wrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
 from sb3_meta.common.checks import check_count
@@ -86,6 +85,15 @@ class TaskVecEnv(VecMonitor):
     everything with a ``ValueError`` that names the sub-env, its task and the step, before a NaN
     can reach a network or a checkpoint.
 
+    Task scheduling is the wrapper's: with ``resample="episode"`` a sub-env gets a fresh task of
+    ``split`` whenever its episode ends (MQL, PEARL), with ``resample=k`` after every ``k`` episodes on
+    the same task (RL²-style trials), with ``"never"`` (the default, MAML) only through
+    :meth:`set_tasks`. SB3's auto-reset has already started the next episode on the old task then, so
+    ``DummyVecEnv`` / ``SubprocVecEnv`` sub-envs are reset once more on the new task (the auto-reset's
+    first observation is replaced in the returned batch, before any ``VecNormalize`` above sees it);
+    a VecEnv with ``applies_tasks_immediately = True`` (``Navigation2DVecEnv``) needs no reset; any
+    other VecEnv starts the new task at the sub-env's next reset.
+
     Completed episodes are kept in :attr:`episodes` until :meth:`pop_episodes` takes them; only the
     latest ``max_episode_records`` are kept, so a long run that never pops stays bounded.
 
@@ -96,6 +104,7 @@ class TaskVecEnv(VecMonitor):
     :param info_keywords: passed to ``VecMonitor``
     :param check_finite: raise on a non-finite observation or reward (``False``: pass them through)
     :param max_episode_records: how many completed episodes :attr:`episodes` keeps at most
+    :param resample: ``"never"``, ``"episode"`` or ``k``: when sub-envs get fresh tasks by themselves (see above)
     """
 
     def __init__(
@@ -107,6 +116,7 @@ class TaskVecEnv(VecMonitor):
         info_keywords: tuple[str, ...] = (),
         check_finite: bool = True,
         max_episode_records: int = 10_000,
+        resample: str | int = "never",
     ) -> None:
         check_meta_vec_env(venv)
         super().__init__(venv, filename=filename, info_keywords=info_keywords)
@@ -115,8 +125,32 @@ class TaskVecEnv(VecMonitor):
         self._task_rng = np.random.default_rng(seed)
         self._tasks: list[Any] = self.venv.env_method("get_task")
         self._episode_success = np.zeros(self.num_envs, dtype=bool)
+        self._episodes_on_task = np.zeros(self.num_envs, dtype=np.int64)
+        self._paused = False
+        #: how many times :meth:`reset` ran (a learner that keeps episodes across calls can tell its env was reset)
+        self.reset_count = 0
+        self.resample = resample  # checked by the property setter
         self.episodes: deque[EpisodeRecord] = deque(maxlen=check_count("max_episode_records", max_episode_records))
         self._check_spaces()
+
+    @property
+    def resample(self) -> str | int:
+        """When sub-envs get fresh tasks by themselves: ``"never"``, ``"episode"`` or every ``k`` episodes."""
+        return self._resample
+
+    @resample.setter
+    def resample(self, value: str | int) -> None:
+        if value in ("never", "episode"):
+            self._resample_every = 1
+        elif isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= 1:
+            self._resample_every = int(value)
+            value = "episode" if value == 1 else int(value)
+        else:
+            raise ValueError(
+                f"resample={value!r}: accepted values are 'never', 'episode' and a number of episodes k >= 1 "
+                "(RL²-style trials: the same task for k episodes, then a new one)."
+            )
+        self._resample = value
 
     def _check_spaces(self) -> None:
         for name in ("observation_space", "action_space"):
@@ -152,6 +186,7 @@ class TaskVecEnv(VecMonitor):
         for index, task in zip(target, tasks):
             self.venv.env_method("set_task", task, indices=index)
             self._tasks[index] = task
+            self._episodes_on_task[index] = 0
 
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
         """Seed the task sampler and the sub-envs (a model's ``seed`` reaches the task draw this way, as in SB3)."""
@@ -165,13 +200,16 @@ class TaskVecEnv(VecMonitor):
 
     # Episodes
     def reset(self) -> VecEnvObs:
+        self.reset_count += 1
         self._episode_success[:] = False
         observations = super().reset()
         if self.check_finite:
             self._check_finite(observations, None, "reset")
         return observations
 
-    def _check_finite(self, observations: VecEnvObs, rewards: np.ndarray | None, where: str) -> None:
+    def _check_finite(
+        self, observations: VecEnvObs, rewards: np.ndarray | None, where: str, infos: Sequence[dict] | None = None
+    ) -> None:
         """Raise a ``ValueError`` naming the first sub-env whose observation or reward is not finite."""
         arrays = [np.asarray(a) for a in (observations.values() if isinstance(observations, dict) else [observations])]
         arrays = [a for a in arrays if a.dtype.kind == "f"]
@@ -187,7 +225,9 @@ class TaskVecEnv(VecMonitor):
             finite = np.isfinite(values).all(axis=1)
             if not finite.all():
                 i = int(np.flatnonzero(~finite)[0])
-                step = "at reset" if where == "reset" else f"at step {int(self.episode_lengths[i]) + 1} of its episode"
+                # VecMonitor has counted the step already (and zeroed the counter of an episode that just ended)
+                length = int(self.episode_lengths[i]) or int(infos[i].get("episode", {}).get("l", 0)) if infos else 0
+                step = "at reset" if where == "reset" else f"at step {length} of its episode"
                 raise ValueError(
                     f"Sub-env {i} returned a non-finite {what} {values[i].tolist()} {step} on task {self._tasks[i]!r}. "
                     "A NaN or inf would spread to every parameter; fix the environment, or build the TaskVecEnv with "
@@ -195,46 +235,59 @@ class TaskVecEnv(VecMonitor):
                 )
 
     def step_wait(self) -> VecEnvStepReturn:
-        # VecMonitor's bookkeeping, done in numpy with a Python loop over the finished episodes only.
-        observations, rewards, dones, infos = self.venv.step_wait()
+        # VecMonitor's bookkeeping (episode returns, lengths, info["episode"]), then the task records.
+        observations, rewards, dones, infos = super().step_wait()
         if self.check_finite:
-            self._check_finite(observations, rewards, "step")
-        self.episode_returns += rewards
-        self.episode_lengths += 1
+            self._check_finite(observations, rewards, "step", infos)
         for i, info in enumerate(infos):
             if info and (info.get("success") or info.get("is_success")):
                 self._episode_success[i] = True
         if not dones.any():
             return observations, rewards, dones, infos
-        infos = list(infos)
-        for i in map(int, np.flatnonzero(dones)):
-            info = infos[i].copy()
-            episode_info = {
-                "r": self.episode_returns[i],
-                "l": self.episode_lengths[i],
-                "t": round(time.time() - self.t_start, 6),
-            }
-            for key in self.info_keywords:
-                episode_info[key] = info[key]
-            info["episode"] = episode_info
-            infos[i] = info
-            self.episode_count += 1
-            if self.results_writer:
-                self.results_writer.write_row(episode_info)
+        ended = [int(i) for i in np.flatnonzero(dones)]
+        for i in ended:
+            info = infos[i]
             self.episodes.append(
                 EpisodeRecord(
                     env_index=i,
                     task=self._tasks[i],
-                    episode_return=float(episode_info["r"]),
-                    length=int(episode_info["l"]),
+                    episode_return=float(info["episode"]["r"]),
+                    length=int(info["episode"]["l"]),
                     success=bool(self._episode_success[i]),
                     truncated=bool(info.get("TimeLimit.truncated", False)),
                 )
             )
-            self.episode_returns[i] = 0
-            self.episode_lengths[i] = 0
             self._episode_success[i] = False
+            self._episodes_on_task[i] += 1
+        if self.resample != "never" and not self._paused:
+            due = [i for i in ended if self._episodes_on_task[i] >= self._resample_every]
+            if due:
+                observations = self._resample_tasks(due, observations)
         return observations, rewards, dones, infos
+
+    def _resample_tasks(self, indices: list[int], observations: VecEnvObs) -> VecEnvObs:
+        """Give the sub-envs at ``indices`` fresh tasks and start their next episode on them."""
+        self.set_tasks(self.sample_tasks(len(indices)), indices=indices)
+        if getattr(self.venv, "applies_tasks_immediately", False):
+            return observations  # the task already holds for the episode the auto-reset started
+        if not isinstance(self.venv, (DummyVecEnv, SubprocVecEnv)):
+            return observations  # the new task starts at the sub-env's next reset (documented)
+        observations = np.array(observations)  # a copy we write the fresh first observations into
+        for i in indices:
+            first, _ = self.venv.env_method("reset", indices=i)[0]
+            observations[i] = first
+        if self.check_finite:
+            self._check_finite(observations, None, "reset")
+        return observations
+
+    @contextlib.contextmanager
+    def resampling_paused(self) -> Iterator[None]:
+        """Inside the ``with`` block the tasks stay as :meth:`set_tasks` leaves them (the collector uses this)."""
+        paused, self._paused = self._paused, True
+        try:
+            yield
+        finally:
+            self._paused = paused
 
     def pop_episodes(self) -> list[EpisodeRecord]:
         """Return the episodes completed since the last call (at most ``max_episode_records``) and forget them."""

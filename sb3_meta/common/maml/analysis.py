@@ -37,6 +37,7 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 from sb3_meta.common.checks import check_count, check_number, check_range
+from sb3_meta.common.maml.functional import actor_modules
 
 __all__ = [
     "canonical_correlations",
@@ -223,7 +224,8 @@ class _ActorPath(nn.Module):
         preprocessed = preprocess_obs(obs, policy.observation_space, normalize_images=policy.normalize_images)
         hidden = policy.pi_features_extractor(preprocessed)
         activations["features"] = hidden
-        modules = list(policy.mlp_extractor.policy_net)
+        *hidden_modules, (_, action_net) = actor_modules(policy)
+        modules = [module for _, module in hidden_modules]
         layer = 0
         for i, module in enumerate(modules):
             hidden = module(hidden)
@@ -231,7 +233,7 @@ class _ActorPath(nn.Module):
             if i == len(modules) - 1 or isinstance(modules[i + 1], nn.Linear):
                 activations[f"policy_net.{layer}"] = hidden
                 layer += 1
-        activations["action_net"] = policy.action_net(hidden)
+        activations["action_net"] = action_net(hidden)
         return activations
 
 

@@ -28,7 +28,10 @@ __all__ = [
     "ADAPT_CHOICES",
     "InnerStepSizes",
     "PolicyFunctional",
+    "actor_modules",
     "adapted_parameter_names",
+    "gaussian_log_prob",
+    "policy_gradient_surrogate",
     "sgd_step",
     "stack_parameters",
 ]
@@ -54,6 +57,40 @@ class _Actor(nn.Module):
         if obs.is_floating_point() and features.dtype != obs.dtype:
             features = features.to(obs.dtype)  # SB3's preprocessing casts to float32; keep float64 inputs float64
         return policy.action_net(policy.mlp_extractor.forward_actor(features))
+
+
+def actor_modules(policy: ActorCriticPolicy) -> list[tuple[str, nn.Module]]:
+    """The actor's modules after its features extractor, in order, each with the prefix of its parameters' names.
+
+    Every module of ``policy.mlp_extractor.policy_net`` (``"mlp_extractor.policy_net.<i>"``: linear layers and
+    activations), then the action head (``"action_net"``); the parameters of a module are named
+    ``f"{prefix}.weight"``, ``f"{prefix}.bias"`` in ``policy.named_parameters()``.
+    """
+    hidden = [(f"mlp_extractor.policy_net.{index}", module) for index, module in enumerate(policy.mlp_extractor.policy_net)]
+    return [*hidden, ("action_net", policy.action_net)]
+
+
+def gaussian_log_prob(mean: th.Tensor, log_std: th.Tensor, actions: th.Tensor) -> th.Tensor:
+    """Log-likelihood of ``actions`` under the diagonal Gaussian ``N(mean, exp(log_std)²)``, summed over the last dimension.
+
+    :param mean: the mean, ``(..., A)``
+    :param log_std: the log standard deviation, broadcastable to ``mean``
+    :param actions: the actions, ``(..., A)``
+    :return: ``(...)``
+    """
+    z = (actions - mean) * th.exp(-log_std)
+    return (-0.5 * z.pow(2) - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
+
+
+def policy_gradient_surrogate(log_prob: th.Tensor, advantages: th.Tensor, mask: th.Tensor) -> th.Tensor:
+    """The vanilla policy-gradient loss ``−mean(log π(a|s) Â)`` over the real steps of each task.
+
+    :param log_prob: log-likelihoods of the actions, ``(T, N)`` (or ``(N,)`` for one task)
+    :param advantages: their advantages, same shape
+    :param mask: 1 on real steps, 0 on padding, same shape
+    :return: the loss of each task, ``(T,)`` (a scalar for one task)
+    """
+    return -(log_prob * advantages * mask).sum(-1) / mask.sum(-1).clamp(min=1.0)
 
 
 def actor_parameter_names(policy: ActorCriticPolicy) -> list[str]:
@@ -158,8 +195,7 @@ class PolicyFunctional:
         if self.discrete:
             return th.log_softmax(out, dim=-1).gather(-1, actions.long().unsqueeze(-1)).squeeze(-1)
         assert log_std is not None
-        z = (actions - out) * th.exp(-log_std)
-        return (-0.5 * z.pow(2) - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
+        return gaussian_log_prob(out, log_std, actions)
 
     def kl(self, old: tuple[th.Tensor, th.Tensor | None], new: tuple[th.Tensor, th.Tensor | None]) -> th.Tensor:
         """KL(old || new) per sample, shape ``(T, N)``."""
@@ -197,16 +233,14 @@ def _plain_mlp_layers(policy: ActorCriticPolicy) -> list[tuple[str | None, nn.Mo
     if not (flat_box and isinstance(extractor, FlattenExtractor) and isinstance(policy.action_net, nn.Linear)):
         return None
     steps: list[tuple[str | None, nn.Module]] = []
-    for index, module in enumerate(policy.mlp_extractor.policy_net):
+    for prefix, module in actor_modules(policy):  # the action head is a Linear (checked above)
         if isinstance(module, nn.Linear) and module.bias is not None:
-            steps.append((f"mlp_extractor.policy_net.{index}", module))
+            steps.append((prefix, module))
         elif next(module.parameters(), None) is None:
             steps.append((None, module))  # an activation
         else:
             return None
-    if policy.action_net.bias is None:
-        return None
-    return [*steps, ("action_net", policy.action_net)]
+    return steps
 
 
 class InnerStepSizes(nn.Module):

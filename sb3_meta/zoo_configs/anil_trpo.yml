@@ -1,10 +1,10 @@
-# ANIL-TRPO: MetaTRPO with adapt: head (Raghu et al. 2020, "Rapid Learning or Feature Reuse?"), rl-baselines3-zoo layout.
+# ANIL-TRPO: MetaTRPO with adapt_layers: head (Raghu et al. 2020, "Rapid Learning or Feature Reuse?"), rl-baselines3-zoo layout.
 #
 #   python -m sb3_meta train --algo anil_trpo --env sb3_meta/ML1-push-v3 --seed 0 --num-threads 1
 #
-# anil_trpo is MetaTRPO under another key: every block sets adapt: head, and the saved model is a MetaTRPO model.
+# anil_trpo is MetaTRPO under another key: every block sets adapt_layers: head, and the saved model is a MetaTRPO model.
 # The ANIL paper runs its RL experiments (2D navigation, HalfCheetah direction and velocity) with MAML's settings,
-# so the blocks are meta_trpo.yml's with adapt: head; the MetaWorld ones follow the thesis, whose ANIL-TRPO search on
+# so the blocks are meta_trpo.yml's with adapt_layers: head; the MetaWorld ones follow the thesis, whose ANIL-TRPO search on
 # ML1-push (App. C.5.4, Table C.5.4: inner LR 0.001 / 0.01, 1 or 3 adaptation steps, 40 tasks x 20 episodes) kept
 # the MAML-TRPO values used here, and which trained ANIL-TRPO on ML10 for 3000 meta-iterations as MAML-TRPO.
 # The zoo reads n_timesteps, n_envs, normalize, env_kwargs, callback and passes the other keys to MetaTRPO(...).
@@ -18,7 +18,7 @@ sb3_meta/Navigation2D-v0:
   n_envs: 400                    # all 20 x 20 episodes side by side in the native numpy VecEnv
   policy: 'MlpPolicy'
   policy_kwargs: "dict(net_arch=[100, 100], activation_fn=nn.ReLU)"   # MAML: 2 hidden layers of 100 ReLU
-  adapt: head                    # ANIL (Raghu et al. 2020): only the action head (and log-std) adapts, MAML's settings otherwise
+  adapt_layers: head                    # ANIL (Raghu et al. 2020): only the action head (and log-std) adapts, MAML's settings otherwise
   normalize: false               # MAML normalises neither observations nor rewards
   env_kwargs:
     reward: distance             # MAML's code and Table 4 numbers (see sb3_meta.envs.navigation)
@@ -45,7 +45,7 @@ sb3_meta/HalfCheetahDir-v0:
   n_envs: 20                     # not a paper setting: sub-envs (use --vec-env subproc on a multi-core machine)
   policy: 'MlpPolicy'
   policy_kwargs: "dict(net_arch=[100, 100], activation_fn=nn.ReLU)"   # MAML: 2 x 100 ReLU
-  adapt: head                    # ANIL (Raghu et al. 2020): only the action head (and log-std) adapts, MAML's settings otherwise
+  adapt_layers: head                    # ANIL (Raghu et al. 2020): only the action head (and log-std) adapts, MAML's settings otherwise
   normalize: false               # MAML: no normalisation
   meta_batch_size: 40            # MAML: 40 tasks per meta-batch for locomotion
   episodes_per_task: 20          # MAML: 20 trajectories per inner step
@@ -61,7 +61,7 @@ sb3_meta/HalfCheetahVel-v0:
   n_envs: 20                     # not a paper setting
   policy: 'MlpPolicy'
   policy_kwargs: "dict(net_arch=[100, 100], activation_fn=nn.ReLU)"   # MAML: 2 x 100 ReLU
-  adapt: head                    # ANIL (Raghu et al. 2020): only the action head (and log-std) adapts, MAML's settings otherwise
+  adapt_layers: head                    # ANIL (Raghu et al. 2020): only the action head (and log-std) adapts, MAML's settings otherwise
   normalize: false               # MAML: no normalisation
   meta_batch_size: 40            # MAML: 40 tasks
   episodes_per_task: 20          # MAML: 20 trajectories
@@ -77,7 +77,7 @@ sb3_meta/AntDir-v0:
   n_envs: 20                     # not a paper setting
   policy: 'MlpPolicy'
   policy_kwargs: "dict(net_arch=[100, 100], activation_fn=nn.ReLU)"   # MAML: 2 x 100 ReLU
-  adapt: head                    # ANIL (Raghu et al. 2020): only the action head (and log-std) adapts, MAML's settings otherwise
+  adapt_layers: head                    # ANIL (Raghu et al. 2020): only the action head (and log-std) adapts, MAML's settings otherwise
   normalize: false               # MAML: no normalisation
   meta_batch_size: 40            # MAML: 40 tasks
   episodes_per_task: 20          # MAML: 20 trajectories
@@ -94,7 +94,7 @@ sb3_meta/AntGoal-v0:
   n_envs: 20                     # not a paper setting
   policy: 'MlpPolicy'
   policy_kwargs: "dict(net_arch=[100, 100], activation_fn=nn.ReLU)"   # MAML: 2 x 100 ReLU
-  adapt: head                    # ANIL (Raghu et al. 2020): only the action head (and log-std) adapts, MAML's settings otherwise
+  adapt_layers: head                    # ANIL (Raghu et al. 2020): only the action head (and log-std) adapts, MAML's settings otherwise
   normalize: false               # MAML: no normalisation
   meta_batch_size: 40            # MAML locomotion
   episodes_per_task: 20          # MAML locomotion
@@ -111,7 +111,7 @@ sb3_meta/HopperParams-v0:
   n_envs: 20                     # not a paper setting
   policy: 'MlpPolicy'
   policy_kwargs: "dict(net_arch=[100, 100], activation_fn=nn.ReLU)"   # MAML: 2 x 100 ReLU
-  adapt: head                    # ANIL (Raghu et al. 2020): only the action head (and log-std) adapts, MAML's settings otherwise
+  adapt_layers: head                    # ANIL (Raghu et al. 2020): only the action head (and log-std) adapts, MAML's settings otherwise
   normalize: false               # MAML: no normalisation
   meta_batch_size: 40            # MAML locomotion
   episodes_per_task: 20          # MAML locomotion
@@ -127,7 +127,7 @@ sb3_meta/WalkerParams-v0:
   n_envs: 20                     # not a paper setting
   policy: 'MlpPolicy'
   policy_kwargs: "dict(net_arch=[100, 100], activation_fn=nn.ReLU)"   # MAML: 2 x 100 ReLU
-  adapt: head                    # ANIL (Raghu et al. 2020): only the action head (and log-std) adapts, MAML's settings otherwise
+  adapt_layers: head                    # ANIL (Raghu et al. 2020): only the action head (and log-std) adapts, MAML's settings otherwise
   normalize: false               # MAML: no normalisation
   meta_batch_size: 40            # MAML locomotion
   episodes_per_task: 20          # MAML locomotion
@@ -145,7 +145,7 @@ sb3_meta/ML1-push-v3:
   policy: 'MlpPolicy'
   # The thesis builds on learn2learn, whose MAML-TRPO policy is 2 x 100 ReLU (its text does not restate it).
   policy_kwargs: "dict(net_arch=[100, 100], activation_fn=nn.ReLU)"
-  adapt: head                    # ANIL: only the action head (and log-std) adapts; thesis App. C.5.4 searched ANIL-TRPO on ML1-push
+  adapt_layers: head                    # ANIL: only the action head (and log-std) adapts; thesis App. C.5.4 searched ANIL-TRPO on ML1-push
   normalize: false               # thesis / learn2learn: no normalisation
   env_kwargs:
     max_episode_steps: 500       # MetaWorld's max_path_length
@@ -171,7 +171,7 @@ sb3_meta/ML1-reach-v3:
   n_envs: 20                     # not a thesis setting
   policy: 'MlpPolicy'
   policy_kwargs: "dict(net_arch=[100, 100], activation_fn=nn.ReLU)"   # learn2learn's MAML-TRPO policy
-  adapt: head                    # ANIL: only the action head (and log-std) adapts; thesis App. C.5.4 searched ANIL-TRPO on ML1-push
+  adapt_layers: head                    # ANIL: only the action head (and log-std) adapts; thesis App. C.5.4 searched ANIL-TRPO on ML1-push
   normalize: false               # thesis: no normalisation
   env_kwargs:
     max_episode_steps: 500       # MetaWorld's max_path_length
@@ -195,7 +195,7 @@ sb3_meta/ML1-pick-place-v3:
   n_envs: 20                     # not a thesis setting
   policy: 'MlpPolicy'
   policy_kwargs: "dict(net_arch=[100, 100], activation_fn=nn.ReLU)"   # learn2learn's MAML-TRPO policy
-  adapt: head                    # ANIL: only the action head (and log-std) adapts; thesis App. C.5.4 searched ANIL-TRPO on ML1-push
+  adapt_layers: head                    # ANIL: only the action head (and log-std) adapts; thesis App. C.5.4 searched ANIL-TRPO on ML1-push
   normalize: false               # thesis: no normalisation
   env_kwargs:
     max_episode_steps: 500       # MetaWorld's max_path_length
@@ -221,7 +221,7 @@ sb3_meta/ML10-v0:
   n_envs: 20                     # not a thesis setting
   policy: 'MlpPolicy'
   policy_kwargs: "dict(net_arch=[100, 100], activation_fn=nn.ReLU)"   # learn2learn's MAML-TRPO policy
-  adapt: head                    # ANIL: only the action head (and log-std) adapts; thesis App. C.5.4 searched ANIL-TRPO on ML1-push
+  adapt_layers: head                    # ANIL: only the action head (and log-std) adapts; thesis App. C.5.4 searched ANIL-TRPO on ML1-push
   normalize: false               # thesis: no normalisation
   env_kwargs:
     max_episode_steps: 500       # MetaWorld's max_path_length
@@ -246,7 +246,7 @@ sb3_meta/ML45-v0:
   n_envs: 20                     # not a thesis setting
   policy: 'MlpPolicy'
   policy_kwargs: "dict(net_arch=[100, 100], activation_fn=nn.ReLU)"   # learn2learn's MAML-TRPO policy
-  adapt: head                    # ANIL: only the action head (and log-std) adapts; thesis App. C.5.4 searched ANIL-TRPO on ML1-push
+  adapt_layers: head                    # ANIL: only the action head (and log-std) adapts; thesis App. C.5.4 searched ANIL-TRPO on ML1-push
   normalize: false               # thesis: no normalisation
   env_kwargs:
     max_episode_steps: 500       # MetaWorld's max_path_length

@@ -1,9 +1,9 @@
-# ANIL-PPO: MetaPPO with adapt: head (Raghu et al. 2020), rl-baselines3-zoo layout.
+# ANIL-PPO: MetaPPO with adapt_layers: head (Raghu et al. 2020), rl-baselines3-zoo layout.
 #
 #   python -m sb3_meta train --algo anil_ppo --env sb3_meta/Navigation2D-v0 --seed 0 --num-threads 1
 #
-# anil_ppo is MetaPPO under another key: every block sets adapt: head, and the saved model is a MetaPPO model. The
-# blocks are meta_ppo.yml's with adapt: head (ANIL changes which parameters adapt, nothing else); the thesis' ANIL-PPO
+# anil_ppo is MetaPPO under another key: every block sets adapt_layers: head, and the saved model is a MetaPPO model. The
+# blocks are meta_ppo.yml's with adapt_layers: head (ANIL changes which parameters adapt, nothing else); the thesis' ANIL-PPO
 # on ML10 (Table C.3.2, ANIL #1: outer LR 0.01, inner LR 0.01, 40 tasks x 20 episodes, 1 step) is the ML10 block.
 # The zoo reads n_timesteps, n_envs, normalize, env_kwargs, callback and passes the other keys to MetaPPO(...).
 # Sources: MAML = Finn et al. 2017; ProMP = Rothfuss et al. 2019 and its MuJoCo run script;
@@ -15,7 +15,7 @@ sb3_meta/Navigation2D-v0:
   n_envs: 400                    # the native numpy VecEnv runs all 400 episodes side by side
   policy: 'MlpPolicy'
   policy_kwargs: "dict(net_arch=[100, 100], activation_fn=nn.ReLU)"   # MAML: 2 x 100 ReLU
-  adapt: head                    # ANIL (Raghu et al. 2020): only the action head (and log-std) adapts, MAML's settings otherwise
+  adapt_layers: head                    # ANIL (Raghu et al. 2020): only the action head (and log-std) adapts, MAML's settings otherwise
   normalize: false               # MAML / ProMP: no normalisation
   env_kwargs:
     reward: distance             # MAML's code and Table 4
@@ -42,7 +42,7 @@ sb3_meta/HalfCheetahDir-v0:
   n_envs: 20                     # not a paper setting
   policy: 'MlpPolicy'
   policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.Tanh)"    # ProMP: hidden_sizes (64, 64), tanh
-  adapt: head                    # ANIL (Raghu et al. 2020): only the action head (and log-std) adapts, MAML's settings otherwise
+  adapt_layers: head                    # ANIL (Raghu et al. 2020): only the action head (and log-std) adapts, MAML's settings otherwise
   normalize: false               # ProMP: no normalisation
   meta_batch_size: 40            # ProMP: meta_batch_size 40
   episodes_per_task: 20          # ProMP: rollouts_per_meta_task 20
@@ -60,7 +60,7 @@ sb3_meta/HalfCheetahVel-v0:
   n_envs: 20                     # not a paper setting
   policy: 'MlpPolicy'
   policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.Tanh)"    # ProMP: (64, 64), tanh
-  adapt: head                    # ANIL (Raghu et al. 2020): only the action head (and log-std) adapts, MAML's settings otherwise
+  adapt_layers: head                    # ANIL (Raghu et al. 2020): only the action head (and log-std) adapts, MAML's settings otherwise
   normalize: false               # ProMP
   meta_batch_size: 40            # ProMP
   episodes_per_task: 20          # ProMP
@@ -78,7 +78,7 @@ sb3_meta/AntDir-v0:
   n_envs: 20                     # not a paper setting
   policy: 'MlpPolicy'
   policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.Tanh)"    # ProMP: (64, 64), tanh
-  adapt: head                    # ANIL (Raghu et al. 2020): only the action head (and log-std) adapts, MAML's settings otherwise
+  adapt_layers: head                    # ANIL (Raghu et al. 2020): only the action head (and log-std) adapts, MAML's settings otherwise
   normalize: false               # ProMP
   meta_batch_size: 40            # ProMP
   episodes_per_task: 20          # ProMP
@@ -96,7 +96,7 @@ sb3_meta/AntGoal-v0:
   n_envs: 20                     # not a paper setting
   policy: 'MlpPolicy'
   policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.Tanh)"    # ProMP: (64, 64), tanh
-  adapt: head                    # ANIL (Raghu et al. 2020): only the action head (and log-std) adapts, MAML's settings otherwise
+  adapt_layers: head                    # ANIL (Raghu et al. 2020): only the action head (and log-std) adapts, MAML's settings otherwise
   normalize: false               # ProMP
   meta_batch_size: 40            # ProMP
   episodes_per_task: 20          # ProMP
@@ -114,7 +114,7 @@ sb3_meta/HopperParams-v0:
   n_envs: 20                     # not a paper setting
   policy: 'MlpPolicy'
   policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.Tanh)"    # ProMP: (64, 64), tanh
-  adapt: head                    # ANIL (Raghu et al. 2020): only the action head (and log-std) adapts, MAML's settings otherwise
+  adapt_layers: head                    # ANIL (Raghu et al. 2020): only the action head (and log-std) adapts, MAML's settings otherwise
   normalize: false               # ProMP
   meta_batch_size: 40            # ProMP
   episodes_per_task: 20          # ProMP
@@ -132,7 +132,7 @@ sb3_meta/WalkerParams-v0:
   n_envs: 20                     # not a paper setting
   policy: 'MlpPolicy'
   policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.Tanh)"    # ProMP: (64, 64), tanh
-  adapt: head                    # ANIL (Raghu et al. 2020): only the action head (and log-std) adapts, MAML's settings otherwise
+  adapt_layers: head                    # ANIL (Raghu et al. 2020): only the action head (and log-std) adapts, MAML's settings otherwise
   normalize: false               # ProMP
   meta_batch_size: 40            # ProMP
   episodes_per_task: 20          # ProMP
@@ -150,7 +150,7 @@ sb3_meta/ML1-push-v3:
   n_envs: 20                     # not a thesis setting
   policy: 'MlpPolicy'
   policy_kwargs: "dict(net_arch=[100, 100], activation_fn=nn.ReLU)"  # learn2learn's policy, which the thesis uses
-  adapt: head                    # ANIL: only the action head (and log-std) adapts; thesis Table C.3.2 (ANIL-PPO on ML10)
+  adapt_layers: head                    # ANIL: only the action head (and log-std) adapts; thesis Table C.3.2 (ANIL-PPO on ML10)
   normalize: false               # thesis: no normalisation
   env_kwargs:
     max_episode_steps: 500       # MetaWorld's max_path_length
@@ -176,7 +176,7 @@ sb3_meta/ML1-reach-v3:
   n_envs: 20                     # not a thesis setting
   policy: 'MlpPolicy'
   policy_kwargs: "dict(net_arch=[100, 100], activation_fn=nn.ReLU)"  # learn2learn's policy
-  adapt: head                    # ANIL: only the action head (and log-std) adapts; thesis Table C.3.2 (ANIL-PPO on ML10)
+  adapt_layers: head                    # ANIL: only the action head (and log-std) adapts; thesis Table C.3.2 (ANIL-PPO on ML10)
   normalize: false               # thesis
   env_kwargs:
     max_episode_steps: 500       # MetaWorld's max_path_length
@@ -202,7 +202,7 @@ sb3_meta/ML1-pick-place-v3:
   n_envs: 20                     # not a thesis setting
   policy: 'MlpPolicy'
   policy_kwargs: "dict(net_arch=[100, 100], activation_fn=nn.ReLU)"  # learn2learn's policy
-  adapt: head                    # ANIL: only the action head (and log-std) adapts; thesis Table C.3.2 (ANIL-PPO on ML10)
+  adapt_layers: head                    # ANIL: only the action head (and log-std) adapts; thesis Table C.3.2 (ANIL-PPO on ML10)
   normalize: false               # thesis
   env_kwargs:
     max_episode_steps: 500       # MetaWorld's max_path_length
@@ -228,7 +228,7 @@ sb3_meta/ML10-v0:
   n_envs: 20                     # not a thesis setting
   policy: 'MlpPolicy'
   policy_kwargs: "dict(net_arch=[100, 100], activation_fn=nn.ReLU)"  # learn2learn's policy
-  adapt: head                    # ANIL: only the action head (and log-std) adapts; thesis Table C.3.2 (ANIL-PPO on ML10)
+  adapt_layers: head                    # ANIL: only the action head (and log-std) adapts; thesis Table C.3.2 (ANIL-PPO on ML10)
   normalize: false               # thesis
   env_kwargs:
     max_episode_steps: 500       # MetaWorld's max_path_length
@@ -254,7 +254,7 @@ sb3_meta/ML45-v0:
   n_envs: 20                     # not a thesis setting
   policy: 'MlpPolicy'
   policy_kwargs: "dict(net_arch=[100, 100], activation_fn=nn.ReLU)"  # learn2learn's policy
-  adapt: head                    # ANIL: only the action head (and log-std) adapts; thesis Table C.3.2 (ANIL-PPO on ML10)
+  adapt_layers: head                    # ANIL: only the action head (and log-std) adapts; thesis Table C.3.2 (ANIL-PPO on ML10)
   normalize: false               # thesis
   env_kwargs:
     max_episode_steps: 500       # MetaWorld's max_path_length

@@ -1,0 +1,73 @@
+"""``python -m sb3_meta train ...``: rl_zoo3's own ``train()`` with sb3_meta registered and :class:`MetaExperimentManager`."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import importlib
+import os
+import sys
+from collections.abc import Iterator, Sequence
+
+import rl_zoo3.train
+
+from sb3_meta.integrations.rl_zoo3.checks import ZooUsageError, check_algo, check_env_id
+from sb3_meta.integrations.rl_zoo3.manager import MetaExperimentManager
+from sb3_meta.integrations.rl_zoo3.registration import register_algorithms
+
+__all__ = ["train"]
+
+
+def _train_arguments(argv: Sequence[str]) -> argparse.Namespace:
+    """The zoo flags :func:`train` checks before handing ``argv`` to ``rl_zoo3.train`` (the zoo's parser is local to it)."""
+    parser = argparse.ArgumentParser(add_help=False)
+    parser.add_argument("--algo")
+    parser.add_argument("--env")
+    parser.add_argument("-n", "--n-timesteps", type=int, default=-1)
+    parser.add_argument("-i", "--trained-agent", default="")
+    parser.add_argument("--gym-packages", nargs="+", default=[])
+    parser.add_argument("-h", "--help", action="store_true")
+    args, _ = parser.parse_known_args(list(argv))
+    return args
+
+
+@contextlib.contextmanager
+def _zoo_running(argv: Sequence[str]) -> Iterator[None]:
+    """``rl_zoo3.train.train()`` reads ``sys.argv`` and builds ``rl_zoo3.train.ExperimentManager``: set both."""
+    original_argv, original_manager = sys.argv, rl_zoo3.train.ExperimentManager
+    sys.argv = ["python -m sb3_meta train", *argv]
+    rl_zoo3.train.ExperimentManager = MetaExperimentManager  # type: ignore[misc]
+    try:
+        yield
+    finally:
+        sys.argv = original_argv
+        rl_zoo3.train.ExperimentManager = original_manager  # type: ignore[misc]
+
+
+def train(argv: Sequence[str]) -> None:
+    """``python -m sb3_meta train ...``: check the command line, then run ``rl_zoo3.train.train()`` with sb3_meta registered.
+
+    Every zoo flag keeps its meaning (``-n``, ``--seed``, ``-f``, ``-conf``, ``--eval-freq``, ``--save-freq``,
+    ``-params``, ``-optimize``...). Without ``-conf``, sb3_meta's algorithms read ``sb3_meta/zoo_configs/<algo>.yml``
+    (:func:`~sb3_meta.integrations.rl_zoo3.registration.default_config_path`), the zoo's own algorithms the zoo's
+    files; :class:`MetaExperimentManager` checks the block before anything is built.
+
+    :param argv: the zoo's command line (``--algo meta_trpo --env sb3_meta/Navigation2D-v0 -n 10000 ...``)
+    :raises ZooUsageError: unknown algorithm or env id, missing hyperparameter file or block, a key the
+        algorithm does not accept, a missing ``--trained-agent``
+    """
+    argv = list(argv)
+    args = _train_arguments(argv)
+    if args.n_timesteps == 0 or args.n_timesteps < -1:
+        raise ZooUsageError(f"-n/--n-timesteps must be a positive number of env steps, got {args.n_timesteps}.")
+    if args.help:
+        register_algorithms()
+        argv = ["--help"]
+    else:
+        for module in args.gym_packages:  # the zoo imports them too, after the env id check below needs them
+            importlib.import_module(module)
+        check_env_id(args.env, check_algo(args.algo))
+        if args.trained_agent and not (args.trained_agent.endswith(".zip") and os.path.isfile(args.trained_agent)):
+            raise ZooUsageError(f"--trained-agent {args.trained_agent} is not a saved model (.zip file).")
+    with _zoo_running(argv):
+        rl_zoo3.train.train()

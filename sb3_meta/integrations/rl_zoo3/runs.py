@@ -1,0 +1,207 @@
+"""Reading back a run folder of ``python -m sb3_meta train``: settings, models, the env again, learning curves.
+
+The folder is the zoo's (``<log folder>/<algo>/<env name>_<id>``) and is read with the zoo's helpers
+(``rl_zoo3.utils.get_saved_hyperparams``, ``get_model_path``, ``get_latest_run_id``, ``get_wrapper_class``).
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rl_zoo3.utils
+import yaml
+from huggingface_sb3 import EnvironmentName
+from stable_baselines3.common.vec_env import VecEnv, VecFrameStack, VecNormalize
+
+from sb3_meta.integrations.rl_zoo3.checks import ZooUsageError
+from sb3_meta.integrations.rl_zoo3.envs import make_zoo_meta_env
+from sb3_meta.integrations.rl_zoo3.registration import register_algorithms
+
+__all__ = ["ZooRun", "exponential_smoothing", "find_run_folders", "learning_curve", "load_zoo_run", "run_folder"]
+
+
+class ZooRun:
+    """A run folder the zoo wrote (``<log folder>/<algo>/<env name>_<id>``): its settings and saved models.
+
+    ``args.yml`` and ``config.yml`` are read as rl_zoo3's ``enjoy`` reads them (YAML that may name Python
+    objects): open only run folders you trust, as for the pickled models in them.
+
+    :param folder: the run folder
+    """
+
+    def __init__(self, folder: str | Path) -> None:
+        self.folder = Path(folder)
+        if not self.folder.is_dir():
+            raise ZooUsageError(f"model folder {self.folder} does not exist.")
+        args_files = sorted(self.folder.glob("*/args.yml"))
+        if not args_files:
+            raise ZooUsageError(
+                f"{self.folder} is not a run folder of `python -m sb3_meta train` (no <env>/args.yml in it); pass "
+                "<log folder>/<algo>/<env name>_<id>, e.g. logs/meta_trpo/sb3_meta-Navigation2D-v0_1."
+            )
+        self.params_path = args_files[0].parent
+        with open(args_files[0]) as file:
+            self.args: dict[str, Any] = dict(yaml.load(file, Loader=yaml.UnsafeLoader) or {})  # as rl_zoo3.enjoy does
+        self.hyperparams: dict[str, Any] = rl_zoo3.utils.get_saved_hyperparams(str(self.params_path))[0]
+        self.algo: str = str(self.args.get("algo", self.folder.parent.name))
+        self.env_id: str = str(self.args.get("env", ""))
+        self.seed: int = int(self.args.get("seed", 0) or 0)
+
+    @property
+    def env_kwargs(self) -> dict[str, Any]:
+        """The env's constructor arguments used in training (``--env-kwargs`` over the YAML's ``env_kwargs``)."""
+        kwargs = self.args.get("env_kwargs") or self.hyperparams.get("env_kwargs") or {}
+        return dict(kwargs)
+
+    @property
+    def n_envs(self) -> int:
+        """Training sub-envs."""
+        return int(self.hyperparams.get("n_envs", 1))
+
+    def models(self) -> list[Path]:
+        """The saved models in the folder."""
+        return sorted(self.folder.glob("*.zip"))
+
+    def model_path(self, load_best: bool = False, checkpoint: int | None = None) -> Path:
+        """The final model (``<env name>.zip``), ``best_model.zip`` or ``rl_model_<checkpoint>_steps.zip``."""
+        try:
+            # exp_id -1: the zoo takes <folder>/<algo> as the run folder itself, whatever its name.
+            _, path, _ = rl_zoo3.utils.get_model_path(
+                -1,
+                str(self.folder.parent),
+                self.folder.name,
+                EnvironmentName(self.env_id),
+                load_best=load_best,
+                load_checkpoint=None if checkpoint is None else str(checkpoint),
+            )
+        except ValueError as error:
+            found = ", ".join(p.name for p in self.models()) or "none"
+            missing = str(error).rpartition("path: ")[2]
+            raise ZooUsageError(f"{missing} does not exist; saved models in {self.folder}: {found}.") from error
+        return Path(path)
+
+    def make_env(self, n_envs: int | None = None, split: str = "test", seed: int | None = None) -> VecEnv:
+        """The training env's construction again (wrappers, saved ``VecNormalize`` statistics) on ``split``."""
+        env = make_zoo_meta_env(
+            self.env_id,
+            n_envs or self.n_envs,
+            split=split,
+            seed=self.seed + 1 if seed is None else seed,
+            env_kwargs=self.env_kwargs,
+            env_wrapper=rl_zoo3.utils.get_wrapper_class(self.hyperparams),
+            vec_env_wrapper=rl_zoo3.utils.get_wrapper_class(self.hyperparams, "vec_env_wrapper"),  # type: ignore[arg-type]
+        )
+        stats = self.params_path / "vecnormalize.pkl"
+        if stats.is_file():
+            env = VecNormalize.load(str(stats), env)
+            env.training = False
+            env.norm_reward = False
+        frame_stack = self.hyperparams.get("frame_stack")
+        return VecFrameStack(env, frame_stack) if frame_stack else env
+
+    def load_model(
+        self, env: VecEnv | None = None, load_best: bool = False, checkpoint: int | None = None, **kwargs: Any
+    ) -> Any:
+        """Load the run's model with its algorithm's class (and ``replay_buffer.pkl`` when the run saved one)."""
+        register_algorithms()
+        algo_class = rl_zoo3.utils.ALGOS.get(self.algo)
+        if algo_class is None:
+            raise ZooUsageError(f"{self.folder} was trained with {self.algo!r}, which is not available here.")
+        model = algo_class.load(str(self.model_path(load_best, checkpoint)), env=env, **kwargs)
+        replay_buffer = self.folder / "replay_buffer.pkl"  # written by --save-replay-buffer; MQL adapts with it
+        if hasattr(model, "load_replay_buffer") and replay_buffer.is_file():
+            model.load_replay_buffer(str(replay_buffer))
+        return model
+
+
+def load_zoo_run(folder: str | Path) -> ZooRun:
+    """Open a run folder of ``python -m sb3_meta train`` (raises :class:`ZooUsageError` when it is not one)."""
+    return ZooRun(folder)
+
+
+def run_folder(log_folder: str | Path, algo: str, env_id: str, exp_id: int = 0) -> Path:
+    """The zoo's run folder ``<log folder>/<algo>/<env name>_<exp_id>`` (``exp_id=0``: the latest run)."""
+    env_name = EnvironmentName(env_id)
+    log_path = os.path.join(str(log_folder), algo)
+    if exp_id == 0:
+        exp_id = rl_zoo3.utils.get_latest_run_id(log_path, env_name)
+        if exp_id == 0:
+            raise ZooUsageError(f"no run of {algo} on {env_id} in {log_path} (no {env_name}_<id> folder).")
+    return Path(log_path) / f"{env_name}_{exp_id}"
+
+
+def find_run_folders(paths: Sequence[str | Path]) -> list[Path]:
+    """Run folders among ``paths``: each path is a run folder or a folder holding runs (searched three levels deep)."""
+    found: list[Path] = []
+    for path in map(Path, paths):
+        if not path.exists():
+            raise ZooUsageError(f"{path} does not exist.")
+        candidates = [path] if any(path.glob("*/args.yml")) else []
+        for depth in ("*", "*/*", "*/*/*"):
+            if candidates:
+                break
+            candidates = sorted(p for p in path.glob(depth) if p.is_dir() and any(p.glob("*/args.yml")))
+        found.extend(c for c in candidates if c not in found)
+    return found
+
+
+def exponential_smoothing(values: Sequence[float] | np.ndarray, weight: float) -> np.ndarray:
+    """TensorBoard's smoothing: a debiased exponential moving average, ``weight`` from 0 (none) to <1 (the thesis uses 0.8)."""
+    if not 0.0 <= weight < 1.0:
+        raise ValueError(f"the smoothing weight must be in [0, 1), got {weight}.")
+    values = np.asarray(values, dtype=np.float64)
+    smoothed = np.empty_like(values)
+    last = 0.0
+    for i, value in enumerate(values):
+        last = last * weight + (1 - weight) * value
+        smoothed[i] = last / (1 - weight ** (i + 1))
+    return smoothed
+
+
+def _read_progress(path: Path) -> dict[str, list[str]]:
+    with open(path, newline="") as file:
+        rows = list(csv.DictReader(file))
+    keys = list(rows[0]) if rows else []
+    return {key: [row.get(key) or "" for row in rows] for key in keys}
+
+
+def learning_curve(
+    run: ZooRun,
+    key: str = "meta/post_adaptation_return",
+    x_key: str = "time/total_timesteps",
+    source: str = "progress",
+    adapt_steps: int | None = None,
+    metric: str = "return",
+) -> tuple[np.ndarray, np.ndarray]:
+    """One run's curve: ``key`` of ``progress.csv`` against ``x_key`` (``source="progress"``), or the meta-test
+    ``metric`` after ``adapt_steps`` steps (default: the most) of ``evaluations.npz`` against timesteps (``source="eval"``)."""
+    if source == "eval":
+        path = run.folder / "evaluations.npz"
+        if not path.is_file():
+            raise ZooUsageError(f"{path} does not exist (train with --eval-freq to write it).")
+        data = np.load(path)
+        steps = [int(k) for k in data["adapt_steps"]]
+        k = steps[-1] if adapt_steps is None else adapt_steps
+        if k not in steps:
+            raise ZooUsageError(f"{path} has the adaptation steps {steps}, not {k}.")
+        values = data["returns" if metric == "return" else "success"][:, steps.index(k)]
+        return data["timesteps"].astype(np.float64), values.mean(axis=-1)
+    if source != "progress":
+        raise ZooUsageError(f"unknown source {source!r}: accepted values are 'progress' and 'eval'.")
+    path = run.folder / "progress.csv"
+    if not path.is_file():
+        raise ZooUsageError(f"{path} does not exist.")
+    columns = _read_progress(path)
+    for name in (key, x_key):
+        if name not in columns:
+            raise ZooUsageError(f"{path} has no column {name!r}; its columns: {', '.join(columns)}.")
+    pairs = [(float(x), float(y)) for x, y in zip(columns[x_key], columns[key]) if x != "" and y != ""]
+    if not pairs:
+        raise ZooUsageError(f"{path} has no rows with both {x_key!r} and {key!r}.")
+    xs, ys = zip(*pairs)
+    return np.array(xs), np.array(ys)

@@ -1,0 +1,65 @@
+"""Tiny-model factories shared by the cross-algorithm suites (as SB3's tests build small models per algorithm)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import pytest
+import torch as th
+
+import sb3_meta
+from sb3_meta import MQL, MetaPPO, MetaTRPO
+
+#: name -> (class, constructor keywords) for a model that trains in well under a second on Navigation2D
+TINY: dict[str, tuple[type, dict[str, Any]]] = {
+    "meta_trpo": (MetaTRPO, {"meta_batch_size": 2, "episodes_per_task": 2, "policy_kwargs": {"net_arch": [16]}}),
+    "anil_trpo": (
+        MetaTRPO,
+        {"meta_batch_size": 2, "episodes_per_task": 2, "adapt_layers": "head", "policy_kwargs": {"net_arch": [16]}},
+    ),
+    "meta_ppo": (MetaPPO, {"meta_batch_size": 2, "episodes_per_task": 2, "n_epochs": 2, "policy_kwargs": {"net_arch": [16]}}),
+    "mql": (
+        MQL,
+        {
+            "learning_starts": 50,
+            "batch_size": 16,
+            "buffer_size": 2_000,
+            "history_length": 3,
+            "context_size": 4,
+            "adaptation_new_steps": 2,
+            "adaptation_meta_steps": 2,
+            "policy_kwargs": {"net_arch": [16]},
+        },
+    ),
+}
+#: timesteps of a tiny training run (MAML-style: one meta-iteration; MQL: a few gradient steps)
+TINY_STEPS = {"meta_trpo": 1, "anil_trpo": 1, "meta_ppo": 1, "mql": 120}
+
+
+def make_tiny(name: str, seed: int = 0, n_envs: int = 4, **overrides: Any) -> Any:
+    """A tiny model of algorithm ``name`` on a fresh Navigation2D env (``n_envs`` sub-envs, seeded)."""
+    algo, kwargs = TINY[name]
+    env = sb3_meta.Navigation2DEnv(n_envs=n_envs, seed=seed, max_episode_steps=20)
+    return algo("MlpPolicy", env, seed=seed, **{**kwargs, **overrides})
+
+
+@pytest.fixture(params=list(TINY))
+def algo_name(request: pytest.FixtureRequest) -> str:
+    """Every meta-learner of the package, one test each."""
+    return request.param
+
+
+@pytest.fixture
+def tiny_trained(algo_name: str) -> Callable[..., Any]:
+    """``tiny_trained(seed=0)``: a freshly trained tiny model of the current algorithm (one torch thread)."""
+
+    def factory(seed: int = 0, **overrides: Any) -> Any:
+        threads = th.get_num_threads()
+        th.set_num_threads(1)
+        try:
+            return make_tiny(algo_name, seed, **overrides).learn(TINY_STEPS[algo_name])
+        finally:
+            th.set_num_threads(threads)
+
+    return factory
