@@ -414,7 +414,7 @@ def build_parser() -> argparse.ArgumentParser:
         "train",
         add_help=False,
         help="rl-baselines3-zoo's training command with sb3_meta's algorithms (python -m sb3_meta train -h for its flags)",
-        description="rl_zoo3.train with sb3_meta's algorithms registered; hyperparameters from sb3_meta/zoo_configs/<algo>.yml.",
+        description="rl_zoo3.train with sb3_meta's algorithms registered; hyperparameters from sb3_meta/zoo_configs/.",
     )
     train_parser.set_defaults(func=train)
 
