@@ -44,6 +44,7 @@ from gymnasium import spaces
 from sb3_meta.common.checks import check_count
 from sb3_meta.common.collection import ContextActor, Episode
 from sb3_meta.common.meta_learner import MetaLearner, TaskPolicies
+from sb3_meta.envs.metaworld_tasks import import_metaworld
 
 __all__ = [
     "METAWORLD_ML_BENCHMARKS",
@@ -60,15 +61,7 @@ METAWORLD_ML_BENCHMARKS: tuple[str, ...] = ("ML1", "ML10", "ML25", "ML45")
 
 
 def _import_metaworld() -> ModuleType:
-    try:
-        import metaworld
-        import metaworld.evaluation
-    except ImportError as error:
-        raise ImportError(
-            "MetaWorld's meta-learning evaluation needs the `metaworld` package (and MuJoCo): install them with "
-            "`pip install sb3_meta[metaworld]`."
-        ) from error
-    return metaworld
+    return import_metaworld("metaworld.evaluation", needed_by="MetaWorld's meta-learning evaluation")
 
 
 class MetaWorldAgentAdapter:
