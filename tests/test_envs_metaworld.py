@@ -17,6 +17,7 @@ from gymnasium.utils.env_checker import check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 from stable_baselines3.common.vec_env import SubprocVecEnv
 
+import sb3_meta
 from sb3_meta.common.tasks import GoalTask, MetaEnv, is_meta_env
 from sb3_meta.envs import metaworld as mw
 from sb3_meta.envs.metaworld import (
@@ -66,6 +67,13 @@ def test_gym_make_unwrapped_is_the_meta_env(push: ML1) -> None:
     env = gym.make("sb3_meta/ML1-push-v3", seed=0)  # the push fixture's benchmark (cached)
     assert isinstance(env.unwrapped, MetaEnv) and isinstance(env.unwrapped, ML1)
     assert env.unwrapped.sample_tasks(3, "test", seed=1) == push.sample_tasks(3, "test", seed=1)
+
+
+def test_the_constructor_seeds_the_benchmark(push: ML1) -> None:
+    # MetaWorldEnv.constructor_seeds_tasks: make_meta_vec_env hands its seed to the benchmark, which draws the goals
+    env = sb3_meta.ML1Env("push-v3", n_envs=1, seed=0, max_episode_steps=5)
+    assert env.env_method("sample_tasks", 3, "test", seed=1)[0] == push.sample_tasks(3, "test", seed=1)
+    assert sb3_meta.ML1Env.__code__ is sb3_meta.MT1Env.__code__  # one implementation for ML1 and MT1
 
 
 def test_sb3_check_env(push: ML1) -> None:
@@ -286,9 +294,12 @@ def test_unknown_task_name_names_accepted_ones() -> None:
 
 
 def test_missing_metaworld_gives_install_hint(monkeypatch: pytest.MonkeyPatch) -> None:
+    assert mw.import_metaworld("metaworld.evaluation") is sys.modules["metaworld"]  # the one import helper
     monkeypatch.setitem(sys.modules, "metaworld", None)  # makes `import metaworld` fail
     with pytest.raises(ImportError, match=r"pip install sb3_meta\[metaworld\]"):
         MetaWorldEnv("ML1", "push-v3")
+    with pytest.raises(ImportError, match=r"needed by MetaWorld's evaluation, could not be imported"):
+        mw.import_metaworld("metaworld.evaluation", needed_by="MetaWorld's evaluation")
 
 
 # ---- pickling and subprocesses
