@@ -101,3 +101,20 @@ def test_evaluate_adaptation_with_the_papers_protocol():
     assert episodes.protocol == "episodes" and "2 tasks x 3 episodes" in episodes.table()
     with pytest.raises(ValueError, match="not both"):
         evaluate_adaptation(model, test_env, tasks=goals, episodes_per_task=3, batch_timesteps=400)
+
+
+def test_meta_eval_callback_writes_the_zoo_keys(tmp_path):
+    """evaluations.npz has SB3's EvalCallback keys (rl-zoo's plots read them) next to the per-step returns."""
+    from sb3_meta import MetaEvalCallback
+    from tests.conftest import make_tiny
+
+    model = make_tiny("meta_trpo")
+    callback = MetaEvalCallback(n_tasks=3, adapt_steps=(0, 1), eval_freq=1, log_path=str(tmp_path), verbose=0)
+    model.learn(2, callback=callback)
+    data = np.load(tmp_path / "evaluations.npz")
+    n_evals = len(callback.results)
+    assert n_evals >= 2 and data["timesteps"].shape == (n_evals,)
+    assert data["results"].shape == data["ep_lengths"].shape == data["successes"].shape == (n_evals, 3)
+    assert np.all((data["ep_lengths"] >= 1) & (data["ep_lengths"] <= 20))
+    np.testing.assert_allclose(data["results"], data["returns"][:, -1])  # after the most steps
+    assert data["returns"].shape == (n_evals, 2, 3) and list(data["adapt_steps"]) == [0, 1]

@@ -123,3 +123,21 @@ def test_collect_episodes_gives_each_task_its_episodes(n_envs):
             expected = round(task.goal[0] / 0.1)
             assert len(episode) == min(expected, 5) and episode.success == (expected <= 5)
     assert collect_episodes(env, tasks, 1, make_actor, on_step=lambda dones, infos: False) is None
+
+
+def test_make_meta_vec_env_wraps_each_sub_env_with_wrapper_class():
+    import gymnasium as gym
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from sb3_meta.vec_env import make_meta_vec_env
+
+    class Tagged(gym.Wrapper):
+        pass
+
+    env = make_meta_vec_env(
+        "sb3_meta/Navigation2D-v0", n_envs=3, seed=0, wrapper_class=Tagged, env_kwargs={"max_episode_steps": 7}
+    )
+    assert isinstance(env.venv, DummyVecEnv)  # a wrapper needs single envs: the native VecEnv is not used
+    assert env.env_is_wrapped(Tagged) == [True, True, True]
+    assert env.get_attr("max_episode_steps") == [7, 7, 7]  # the horizon still reaches the self-truncating env
+    env.set_tasks(env.sample_tasks(3))  # the MetaEnv methods are reachable through the wrapper

@@ -10,8 +10,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_meta.common.checks import check_count, check_step_sizes
-from sb3_meta.common.evaluation import AdaptationResult, evaluate_adaptation
-from sb3_meta.common.io import atomic_open
+from sb3_meta.common.evaluation import AdaptationResult, evaluate_adaptation, save_evaluations
 from sb3_meta.vec_env import TaskVecEnv
 
 __all__ = ["MetaEvalCallback"]
@@ -22,7 +21,8 @@ class MetaEvalCallback(BaseCallback):
 
     Logs ``eval/return_<k>_steps`` and ``eval/success_<k>_steps`` through SB3's logger (and so to
     TensorBoard), keeps the model with the best return after the most adaptation steps, and
-    optionally writes every evaluation to ``log_path/evaluations.npz``.
+    optionally writes every evaluation to ``log_path/evaluations.npz`` (with SB3's ``EvalCallback`` keys, so
+    rl-zoo's plot scripts read it: :func:`~sb3_meta.common.evaluation.save_evaluations`).
 
     :param eval_env: the task distribution to evaluate on (default: the training env)
     :param split: the split of the evaluation tasks
@@ -118,12 +118,5 @@ class MetaEvalCallback(BaseCallback):
                 os.makedirs(self.best_model_save_path, exist_ok=True)
                 self.model.save(os.path.join(self.best_model_save_path, "best_model"))
         if self.log_path is not None:
-            with atomic_open(os.path.join(self.log_path, "evaluations.npz")) as file:
-                np.savez(
-                    file,
-                    timesteps=np.array([t for t, _ in self.results]),
-                    adapt_steps=np.array(result.adapt_steps),
-                    returns=np.array([[r.returns[k] for k in r.adapt_steps] for _, r in self.results]),
-                    success=np.array([[r.success[k] for k in r.adapt_steps] for _, r in self.results]),
-                )
+            save_evaluations(os.path.join(self.log_path, "evaluations.npz"), self.results)
         return result

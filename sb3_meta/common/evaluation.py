@@ -19,7 +19,7 @@ from sb3_meta.vec_env import TaskVecEnv, get_task_vec_env
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["AdaptationResult", "evaluate_adaptation"]
+__all__ = ["AdaptationResult", "evaluate_adaptation", "save_evaluations"]
 
 
 @dataclass
@@ -198,6 +198,31 @@ def evaluate_adaptation(
         step_sizes=step_sizes,
         lengths={k: (batches[k].mask.sum((1, 2)) / batches[k].episodes_per_task()).cpu().numpy() for k in steps},
     )
+
+
+def save_evaluations(path: str, evaluations: Sequence[tuple[int, AdaptationResult]]) -> None:
+    """Write ``(timestep, result)`` pairs as an ``evaluations.npz`` that SB3's ``EvalCallback`` readers understand.
+
+    The zoo's keys, as SB3's ``EvalCallback`` writes them (rl-zoo's plot scripts read them): ``timesteps``,
+    ``results`` and ``ep_lengths`` (evaluations x tasks, after the most adaptation steps), ``successes``; and
+    sb3_meta's: ``adapt_steps``, ``returns`` and ``success`` (evaluations x steps x tasks). Written atomically.
+    """
+    from sb3_meta.common.io import atomic_open
+
+    results = [result for _, result in evaluations]
+    last = [result.adapt_steps[-1] for result in results]
+    ep_lengths = [np.full(len(r.tasks), np.nan) if r.lengths is None else r.lengths[k] for r, k in zip(results, last)]
+    with atomic_open(path) as file:
+        np.savez(
+            file,
+            timesteps=np.array([t for t, _ in evaluations]),
+            results=np.array([r.returns[k] for r, k in zip(results, last)]),
+            ep_lengths=np.array(ep_lengths),
+            successes=np.array([r.success[k] for r, k in zip(results, last)]),
+            adapt_steps=np.array(results[-1].adapt_steps),
+            returns=np.array([[r.returns[k] for k in r.adapt_steps] for r in results]),
+            success=np.array([[r.success[k] for k in r.adapt_steps] for r in results]),
+        )
 
 
 @contextlib.contextmanager

@@ -14,7 +14,6 @@ then log. The model implements :class:`~sb3_meta.common.meta_learner.MetaLearner
 from __future__ import annotations
 
 import time
-import warnings
 from collections.abc import Sequence
 from typing import Any, ClassVar, TypeVar
 
@@ -31,35 +30,20 @@ from stable_baselines3.common.vec_env import VecEnv
 from sb3_meta.common.buffers import Episode, EpisodeBatch, collect_episodes
 from sb3_meta.common.checks import check_count, check_number, check_range, check_spaces_match, check_step_sizes
 from sb3_meta.common.maml.functional import (
-    ADAPT_CHOICES,
     InnerStepSizes,
     PolicyFunctional,
     adapted_parameter_names,
 )
 from sb3_meta.common.meta_learner import adapt_to_task
 from sb3_meta.common.save_util import AtomicSaveLoadMixin
+from sb3_meta.maml.checks import check_loss_weights, check_observation_space, check_policy, resolve_adapt_layers
 from sb3_meta.maml.inner_loop import InnerLoopMixin, Params, PostAdaptationTerms, StepSizeSchedule
 from sb3_meta.maml.policies import AdaptedPolicy, MAMLTaskPolicies, MlpPolicy
 from sb3_meta.vec_env import TaskVecEnv, as_task_vec_env, get_task_vec_env
 
-__all__ = ["AdaptedPolicy", "MetaOnPolicyAlgorithm", "PostAdaptationTerms", "resolve_adapt_layers"]
+__all__ = ["AdaptedPolicy", "MetaOnPolicyAlgorithm", "PostAdaptationTerms"]
 
 SelfMetaOnPolicyAlgorithm = TypeVar("SelfMetaOnPolicyAlgorithm", bound="MetaOnPolicyAlgorithm")
-
-
-def resolve_adapt_layers(adapt_layers: str, adapt: str | None) -> str:
-    """``adapt_layers``, or the deprecated ``adapt`` (which shadowed the ``adapt()`` method) with a warning."""
-    if adapt is not None:
-        warnings.warn(
-            "The constructor argument adapt= is deprecated (it shadows the adapt() method once a model is loaded): "
-            "use adapt_layers='all' (MAML) or adapt_layers='head' (ANIL).",
-            DeprecationWarning,
-            stacklevel=4,  # the user's MetaTRPO(...) / MetaPPO(...) call
-        )
-        adapt_layers = adapt
-    if adapt_layers not in ADAPT_CHOICES:
-        raise ValueError(f"Unknown adapt_layers={adapt_layers!r}: accepted values are 'all' (MAML) and 'head' (ANIL).")
-    return adapt_layers
 
 
 class MetaOnPolicyAlgorithm(InnerLoopMixin, AtomicSaveLoadMixin, BaseAlgorithm):
@@ -147,7 +131,7 @@ class MetaOnPolicyAlgorithm(InnerLoopMixin, AtomicSaveLoadMixin, BaseAlgorithm):
         episodes_per_task = check_count("episodes_per_task", episodes_per_task)
         inner_steps = check_count("inner_steps", inner_steps)
         inner_lr = check_number("inner_lr", inner_lr, positive=True)
-        weights = _check_loss_weights(inner_loss_weights, inner_steps)
+        weights = check_loss_weights(inner_loss_weights, inner_steps)
         test_step_sizes = None if test_inner_lr is None else check_step_sizes("test_inner_lr", test_inner_lr)
         gamma = check_range("gamma", gamma, 0.0, 1.0)
         gae_lambda = check_range("gae_lambda", gae_lambda, 0.0, 1.0)
@@ -159,10 +143,10 @@ class MetaOnPolicyAlgorithm(InnerLoopMixin, AtomicSaveLoadMixin, BaseAlgorithm):
             n_envs = check_count("n_envs", n_envs)
         if policy_kwargs and "use_sde" in policy_kwargs:
             raise ValueError("MAML/ANIL do not support gSDE policies (use_sde in policy_kwargs): use a plain Gaussian policy.")
-        _check_policy(policy)
+        check_policy(policy)
         if env is not None:  # None only while loading a saved model
             env = as_task_vec_env(env, n_envs or _default_n_envs(env, meta_batch_size * episodes_per_task), seed)
-            _check_observation_space(env.observation_space)
+            check_observation_space(env.observation_space)
         super().__init__(
             policy,
             env,
@@ -490,37 +474,6 @@ class MetaOnPolicyAlgorithm(InnerLoopMixin, AtomicSaveLoadMixin, BaseAlgorithm):
         assert isinstance(adapted, AdaptedPolicy)
         adapted.task = task
         return adapted
-
-
-def _check_policy(policy: Any) -> None:
-    if policy in ("CnnPolicy", "MultiInputPolicy"):
-        raise ValueError(
-            f"Unknown policy {policy!r}: MAML/ANIL offer 'MlpPolicy' only (or an ActorCriticPolicy subclass with a flat "
-            "features extractor). The inner loop evaluates the actor functionally, batched over tasks; SB3's CNN and "
-            "multi-input extractors are not supported."
-        )
-
-
-def _check_observation_space(space: spaces.Space) -> None:
-    if not isinstance(space, spaces.Box) or len(space.shape or ()) != 1:
-        raise ValueError(
-            f"MAML/ANIL take flat Box observations (MlpPolicy), got {space}. Image or dict observations are not supported: "
-            "flatten them in the env (gymnasium.wrappers.FlattenObservation)."
-        )
-
-
-def _check_loss_weights(weights: Sequence[float] | None, inner_steps: int) -> list[float]:
-    if weights is None:
-        return [0.0] * (inner_steps - 1) + [1.0]
-    message = (
-        f"inner_loss_weights must hold {inner_steps} finite non-negative weights (one per inner step) with a positive sum"
-    )
-    if isinstance(weights, (str, bytes)) or not isinstance(weights, Sequence):
-        raise ValueError(f"{message}, got {weights!r}.")
-    checked = [check_number(f"inner_loss_weights[{i}]", w, non_negative=True) for i, w in enumerate(weights)]
-    if len(checked) != inner_steps or sum(checked) <= 0:
-        raise ValueError(f"{message}, got {list(weights)}.")
-    return checked
 
 
 def _default_n_envs(env: Any, episodes_per_iteration: int) -> int:

@@ -58,9 +58,12 @@ class _EnvFactory:
     imports the spec's entry point, as it does for a ``"module:Class"`` string.
     """
 
-    def __init__(self, spec: EnvSpec, env_kwargs: dict[str, Any]) -> None:
+    def __init__(
+        self, spec: EnvSpec, env_kwargs: dict[str, Any], wrapper_class: Callable[[gym.Env], gym.Env] | None = None
+    ) -> None:
         self.spec = spec
         self.env_kwargs = env_kwargs
+        self.wrapper_class = wrapper_class
 
     def __call__(self) -> gym.Env:
         spec = self.spec
@@ -69,7 +72,8 @@ class _EnvFactory:
             # The env truncates itself (Navigation2D, MetaWorld): its constructor takes (and checks) the horizon,
             # where gym.make would wrap a TimeLimit around the env's own one.
             spec = dataclasses.replace(spec, kwargs={**spec.kwargs, "max_episode_steps": kwargs.pop("max_episode_steps")})
-        return gym.make(spec, **kwargs)
+        env = gym.make(spec, **kwargs)
+        return env if self.wrapper_class is None else self.wrapper_class(env)
 
 
 def make_meta_vec_env(
@@ -82,6 +86,7 @@ def make_meta_vec_env(
     vec_env_kwargs: dict[str, Any] | None = None,
     monitor_filename: str | None = None,
     check_finite: bool = True,
+    wrapper_class: Callable[[gym.Env], gym.Env] | None = None,
 ) -> TaskVecEnv:
     """Make a :class:`TaskVecEnv` over ``n_envs`` envs of ``env_id``, each given a task of ``split``.
 
@@ -96,6 +101,8 @@ def make_meta_vec_env(
     :param vec_env_kwargs: keyword arguments of ``vec_env_cls``
     :param monitor_filename: a ``VecMonitor`` CSV log, ``None`` for none
     :param check_finite: stop with a ``ValueError`` at a non-finite observation or reward (SB3's ``VecCheckNan``)
+    :param wrapper_class: wraps each sub-env, as in SB3's ``make_vec_env`` (the wrapper must keep the ``MetaEnv``
+        methods reachable; a family's native VecEnv is not used then)
     """
     n_envs = check_count("n_envs", n_envs)
     if env_id not in gym.registry:
@@ -108,11 +115,11 @@ def make_meta_vec_env(
         env_kwargs["seed"] = seed  # e.g. MetaWorld draws its goals when the benchmark is built: the seed must fix them
     native = getattr(creator, "native_vec_env", None)
     venv: VecEnv
-    if vec_env_cls is None and native is not None:
+    if vec_env_cls is None and native is not None and wrapper_class is None:
         venv = native(n_envs=n_envs, **env_kwargs)
     else:
         vec_env_cls = vec_env_cls or DummyVecEnv
-        factories = [_EnvFactory(spec, env_kwargs) for _ in range(n_envs)]
+        factories = [_EnvFactory(spec, env_kwargs, wrapper_class) for _ in range(n_envs)]
         venv = vec_env_cls(factories, **(vec_env_kwargs or {}))  # type: ignore[call-arg, arg-type]
     if seed is not None:
         venv.seed(seed)

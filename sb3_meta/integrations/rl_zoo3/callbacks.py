@@ -20,8 +20,7 @@ import rl_zoo3.callbacks
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_meta.common.callbacks import MetaEvalCallback
-from sb3_meta.common.evaluation import AdaptationResult
-from sb3_meta.common.io import atomic_open
+from sb3_meta.common.evaluation import AdaptationResult, save_evaluations
 from sb3_meta.integrations.rl_zoo3.envs import save_vec_normalize
 from sb3_meta.vec_env import TaskVecEnv
 
@@ -125,23 +124,7 @@ class MetaZooEvalCallback(MetaEvalCallback):
         return result
 
     def _save_evaluations(self, path: str) -> None:
-        timesteps = [t for t, _ in self.results]
-        results = [r for _, r in self.results]
-        last = [r.adapt_steps[-1] for r in results]
-        # The mean episode length per task, where the evaluation reports it (NaN otherwise).
-        lengths = [getattr(r, "lengths", None) for r in results]
-        ep_lengths = [np.full(len(r.tasks), np.nan) if n is None else n[k] for r, n, k in zip(results, lengths, last)]
-        with atomic_open(path) as file:
-            np.savez(
-                file,
-                timesteps=np.array(timesteps),
-                results=np.array([r.returns[k] for r, k in zip(results, last)]),
-                ep_lengths=np.array(ep_lengths),
-                successes=np.array([r.success[k] for r, k in zip(results, last)]),
-                adapt_steps=np.array(results[-1].adapt_steps),
-                returns=np.array([[r.returns[k] for k in r.adapt_steps] for r in results]),
-                success=np.array([[r.success[k] for k in r.adapt_steps] for r in results]),
-            )
+        save_evaluations(path, self.results)
 
 
 class MetaTrialEvalCallback(MetaZooEvalCallback):

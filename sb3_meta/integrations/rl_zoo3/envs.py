@@ -10,7 +10,6 @@ import gymnasium as gym
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 
 from sb3_meta.common.io import atomic_open
-from sb3_meta.vec_env import TaskVecEnv
 from sb3_meta.vec_env.make import make_meta_vec_env
 
 __all__ = ["make_zoo_meta_env", "save_vec_normalize"]
@@ -40,39 +39,24 @@ def make_zoo_meta_env(
     :param seed: seeds the sub-envs' resets and the task sampler
     :param env_kwargs: the env's constructor arguments
     :param vec_env_class: ``DummyVecEnv`` (then the family's native VecEnv when it declares one and there is no
-        ``env_wrapper``) or ``SubprocVecEnv``
+        ``env_wrapper``) or ``SubprocVecEnv``; either way the seed and horizon reach the env as
+        :func:`~sb3_meta.vec_env.make_meta_vec_env` passes them
     :param vec_env_kwargs: passed to ``vec_env_class``
     :param env_wrapper: wraps each sub-env (the YAML's ``env_wrapper``)
     :param vec_env_wrapper: wraps the TaskVecEnv (the YAML's ``vec_env_wrapper``)
     :param monitor_filename: the TaskVecEnv's ``VecMonitor`` CSV (a folder gets ``monitor.csv``), ``None`` for none
     """
-    env_kwargs = dict(env_kwargs or {})
-    env: VecEnv
-    if env_wrapper is None:
-        env = make_meta_vec_env(
-            env_id,
-            n_envs,
-            split=split,
-            seed=seed,
-            vec_env_cls=None if vec_env_class is DummyVecEnv else vec_env_class,  # None: the native VecEnv, if any
-            env_kwargs=env_kwargs,
-            vec_env_kwargs=dict(vec_env_kwargs or {}),
-            monitor_filename=monitor_filename,
-        )
-    else:
-        # As the zoo's create_envs: the spec is captured, so SubprocVecEnv workers need no registration.
-        spec = gym.spec(env_id)
-
-        def make_env() -> gym.Env:
-            return env_wrapper(spec.make(**env_kwargs))
-
-        venv = vec_env_class([make_env for _ in range(n_envs)], **dict(vec_env_kwargs or {}))  # type: ignore[call-arg, arg-type]
-        if seed is not None:
-            venv.seed(seed)
-        task_env = TaskVecEnv(venv, split=split, seed=seed, filename=monitor_filename)
-        task_env.set_tasks(task_env.sample_tasks(n_envs))
-        task_env.reset()
-        env = task_env
+    env: VecEnv = make_meta_vec_env(
+        env_id,
+        n_envs,
+        split=split,
+        seed=seed,
+        vec_env_cls=None if vec_env_class is DummyVecEnv else vec_env_class,  # None: the native VecEnv, if any
+        env_kwargs=dict(env_kwargs or {}),
+        vec_env_kwargs=dict(vec_env_kwargs or {}),
+        monitor_filename=monitor_filename,
+        wrapper_class=env_wrapper,
+    )
     return vec_env_wrapper(env) if vec_env_wrapper is not None else env
 
 
