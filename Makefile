@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 export OMP_NUM_THREADS ?= 1
 export MKL_NUM_THREADS ?= 1
 
-.PHONY: install demo test test-all lint format type bench commit-checks clean
+.PHONY: install demo test test-ray test-all lint format type bench commit-checks clean
 
 install: $(VENV)/.installed
 
@@ -21,11 +21,20 @@ $(VENV)/.installed: setup.cfg pyproject.toml
 demo: install
 	$(PY) -m sb3_meta demo
 
+# Ray binds the machine's interface address outside a private network namespace: its tests run in one
+# (loopback only), after removing a stale cluster file a killed run may have left.
+RAY_NETNS = unshare -n bash -c 'ip link set lo up; rm -f /tmp/ray/ray_current_cluster; $(PY) -m pytest -m "ray and not slow" -p no:xdist -q'
+
 test: install
-	$(PY) -m pytest -m "not slow" -n 2 -q
+	$(PY) -m pytest -m "not slow and not ray" -n 2 -q
+	$(RAY_NETNS)
+
+test-ray: install
+	$(RAY_NETNS)
 
 test-all: install
-	$(PY) -m pytest -n 2 -q
+	$(PY) -m pytest -m "not ray" -n 2 -q
+	unshare -n bash -c 'ip link set lo up; rm -f /tmp/ray/ray_current_cluster; $(PY) -m pytest -m ray -p no:xdist -q'
 
 lint: install
 	$(PY) -m ruff check sb3_meta tests benchmarks
