@@ -301,3 +301,24 @@ def test_hvp_subsample():
     assert seen == [[2, 2]]  # half of the 4 tasks enter the Hessian-vector products, pre- and post-adaptation
     with pytest.raises(ValueError, match="hvp_subsample"):
         tiny_model(hvp_subsample=0.0)
+
+
+def test_update_threads_apply_to_the_update_only():
+    model = tiny_model(update_threads=2)
+    seen = []
+    update = model.meta_update
+
+    def recording(batches, chain):
+        seen.append(th.get_num_threads())
+        return update(batches, chain)
+
+    model.meta_update = recording
+    threads = th.get_num_threads()
+    th.set_num_threads(1)
+    try:
+        model.learn(1, log_interval=None)
+        assert seen == [2] and th.get_num_threads() == 1  # restored after the update
+    finally:
+        th.set_num_threads(threads)
+    with pytest.raises(ValueError, match="update_threads"):
+        tiny_model(update_threads=0)

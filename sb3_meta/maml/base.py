@@ -36,6 +36,7 @@ from sb3_meta.common.maml.functional import (
 )
 from sb3_meta.common.meta_learner import adapt_to_task
 from sb3_meta.common.save_util import AtomicSaveLoadMixin
+from sb3_meta.common.threads import torch_threads
 from sb3_meta.maml.checks import check_loss_weights, check_observation_space, check_policy, resolve_adapt_layers
 from sb3_meta.maml.inner_loop import InnerLoopMixin, Params, PostAdaptationTerms, StepSizeSchedule
 from sb3_meta.maml.policies import AdaptedPolicy, MAMLTaskPolicies, MlpPolicy
@@ -81,6 +82,9 @@ class MetaOnPolicyAlgorithm(InnerLoopMixin, AtomicSaveLoadMixin, BaseAlgorithm):
     :param sample_without_replacement: draw each meta-batch's train tasks without replacement (a finite
         train split must then hold at least ``meta_batch_size`` tasks); by default a finite split is
         sampled without replacement while it is large enough, with replacement otherwise
+    :param update_threads: torch threads of the meta-update only, set and restored around it (``None``: unchanged).
+        Sampling stays at the process's setting (one thread is fastest for its small forwards); on a machine
+        whose cores the sampler leaves idle (a ``RayVecEnv`` elsewhere, or sampling done) the update can use them
     :param n_envs: sub-environments when ``env`` is an id (default: ``meta_batch_size * episodes_per_task``
         for natively vectorized families, else 1)
     :param tensorboard_log: TensorBoard log folder
@@ -117,6 +121,7 @@ class MetaOnPolicyAlgorithm(InnerLoopMixin, AtomicSaveLoadMixin, BaseAlgorithm):
         normalize_advantage: bool = True,
         baseline_reg: float = 1e-5,
         sample_without_replacement: bool = False,
+        update_threads: int | None = None,
         n_envs: int | None = None,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -175,6 +180,7 @@ class MetaOnPolicyAlgorithm(InnerLoopMixin, AtomicSaveLoadMixin, BaseAlgorithm):
         self.normalize_advantage = normalize_advantage
         self.baseline_reg = baseline_reg
         self.sample_without_replacement = sample_without_replacement
+        self.update_threads = None if update_threads is None else check_count("update_threads", update_threads)
         self._env_time = self._collect_time = 0.0
         self._skipped_updates = 0
         if self.env is not None and sample_without_replacement:
@@ -422,7 +428,8 @@ class MetaOnPolicyAlgorithm(InnerLoopMixin, AtomicSaveLoadMixin, BaseAlgorithm):
             self._update_current_progress_remaining(self.num_timesteps, total_timesteps)
             update_start = time.perf_counter()
             self.policy.set_training_mode(True)
-            self.meta_update(batches, chain)
+            with torch_threads(self.update_threads):
+                self.meta_update(batches, chain)
             self._n_updates += 1
             update_time = time.perf_counter() - update_start
             self._record_iteration(batches, update_time, time.perf_counter() - iteration_start)
