@@ -5,8 +5,10 @@ Run it inside a private network namespace, so that Ray's traffic stays on loopba
     unshare -n bash -c 'ip link set lo up; python benchmarks/ray_scaling.py --out benchmarks/results/ray/scaling.json'
 
 For each env: random-action steps/s of ``n_envs`` sub-envs in one process (DummyVecEnv) and in ``w`` Ray
-actors (lockstep: one batched call per actor and step), then one MetaTRPO meta-iteration (MAML's setting for
-the family, sub-sampled HVPs) with each VecEnv. The machine, its cores and the date go into the JSON.
+actors (a raw ``step`` is always lockstep: one batched call per actor and step), then one MetaTRPO
+meta-iteration (MAML's setting for the family, sub-sampled HVPs) with each VecEnv: Ray with whole rounds of
+episodes collected on the workers (the policy sent once per round), and Ray in lockstep.
+The machine, its cores and the date go into the JSON.
 """
 
 from __future__ import annotations
@@ -65,7 +67,10 @@ def main() -> None:
     try:
         for name in args.env:
             env_id, n_envs, meta_batch_size, episodes, env_kwargs = ENVS[name]
-            setups = [("dummy", DummyVecEnv, {})] + [(f"ray x{w}", RayVecEnv, {"num_workers": w}) for w in args.workers]
+            setups = [("dummy", DummyVecEnv, {})]
+            for w in args.workers:
+                setups.append((f"ray x{w}, episodes on workers", RayVecEnv, {"num_workers": w}))
+                setups.append((f"ray x{w}, lockstep", RayVecEnv, {"num_workers": w, "collect_on_workers": False}))
             for label, vec_env_cls, vec_env_kwargs in setups:
                 env = make_meta_vec_env(env_id, n_envs, seed=0, vec_env_cls=vec_env_cls, vec_env_kwargs=vec_env_kwargs,
                                         env_kwargs=env_kwargs)  # fmt: skip

@@ -161,3 +161,53 @@ def _running(pid: int) -> bool:
         return False
     with open(f"/proc/{pid}/stat") as stat:
         return stat.read().split()[2] != "Z"
+
+
+def test_maml_collects_whole_rounds_on_the_workers(local_ray):
+    """With collect_on_workers (the default) MetaTRPO's episodes are collected on the actors, the policy sent once per
+    round: the same quotas and episode fields as local collection, the steps counted, training and meta-test run."""
+    from sb3_meta import MetaTRPO
+    from sb3_meta.common.collection import PolicyActors, collect_episodes
+
+    th.set_num_threads(1)
+    env = make_meta_vec_env(
+        "sb3_meta/Navigation2D-v0", n_envs=6, seed=0, vec_env_cls=RayVecEnv, vec_env_kwargs={"num_workers": 2},
+        env_kwargs={"max_episode_steps": 15},
+    )  # fmt: skip
+    calls = []
+    real = env.venv.collect_round_on_workers
+    env.venv.collect_round_on_workers = lambda *args: calls.append(1) or real(*args)
+    try:
+        model = MetaTRPO("MlpPolicy", env, meta_batch_size=3, episodes_per_task=4, seed=0, policy_kwargs={"net_arch": [16]})
+        tasks = env.sample_tasks(3, seed=1)
+        episodes, _ = collect_episodes(env, tasks, 4, PolicyActors(model.meta_policies(3), False))
+        assert calls and [len(e) for e in episodes] == [4, 4, 4]
+        assert [episode.raw_return for episode in episodes[0]] == pytest.approx([float(e.rewards.sum()) for e in episodes[0]])
+        assert all(len(e) <= 15 and e.next_observations.shape == e.observations.shape for task in episodes for e in task)
+        assert env.get_tasks() == [tasks[j % 3] for j in range(6)]  # the driver's task records follow the workers'
+        model.learn(1, log_interval=None)
+        assert model.num_timesteps >= 2 * 6 * 2 and len(model.ep_info_buffer) > 0  # pre + post, episode statistics
+        result = sb3_meta.evaluate_adaptation(model, n_tasks=3, adapt_steps=(0, 1), episodes_per_task=2)
+        assert np.isfinite(result.returns[1]).all()
+        env_fns = [lambda: sb3_meta.envs.Navigation2D() for _ in range(2)]
+        with pytest.raises(ValueError, match="0 free"):  # the 2 CPUs are held by env's workers: no waiting forever
+            RayVecEnv(env_fns, num_workers=1)
+        lockstep = RayVecEnv(env_fns, num_workers=1, cpus_per_worker=0, collect_on_workers=False)
+        assert lockstep.collect_round_on_workers is None
+        lockstep.close()
+    finally:
+        env.close()
+
+
+def test_zoo_train_with_vec_env_ray_then_evaluate(tmp_path):
+    """``python -m sb3_meta train --vec-env ray --ray-workers 2``: the training env's sub-envs in Ray actors."""
+    from sb3_meta.cli import main
+    from tests.test_zoo import small_params, zoo_train_command
+
+    ray.shutdown()  # the command starts (and stops) its own local Ray
+    command = zoo_train_command("meta_trpo", tmp_path, extra=["--vec-env", "ray", "--ray-workers", "2"])
+    assert main([*command, "-params", *small_params("meta_trpo")]) == 0
+    assert not ray.is_initialized()  # closing the training env stopped the local Ray it started
+    run = next((tmp_path / "meta_trpo").glob("sb3_meta-Navigation2D-v0_*"))
+    assert main(["evaluate", str(run), "--n-tasks", "2"]) == 0
+    assert main(["train", "--algo", "meta_trpo", "--env", "sb3_meta/Navigation2D-v0", "--ray-workers", "2"]) == 2

@@ -22,7 +22,7 @@ from sb3_meta.vec_env.task_vec_env import get_task_vec_env
 if TYPE_CHECKING:
     from stable_baselines3.common.vec_env import VecEnv
 
-__all__ = ["Actor", "ContextActor", "Episode", "collect_episodes"]
+__all__ = ["Actor", "ContextActor", "Episode", "PolicyActors", "collect_episodes", "collect_round_here"]
 
 
 @dataclass
@@ -127,45 +127,107 @@ def collect_episodes(
     if to_env_actions is None:
         space = env.action_space
         to_env_actions = (lambda a: np.clip(a, space.low, space.high)) if isinstance(space, spaces.Box) else (lambda a: a)
+    workers = getattr(task_env.venv, "collect_round_on_workers", None) if env is task_env else None
+    portable = None
+    if workers is not None and isinstance(make_actor, PolicyActors):
+        portable = make_actor.portable()  # None: these policies cannot travel (then the env steps in lockstep)
     episodes: list[list[Episode]] = [[] for _ in tasks]
     env_time = 0.0
     with task_env.resampling_paused():
         for first in range(0, len(tasks), env.num_envs):
             round_tasks = list(range(first, min(first + env.num_envs, len(tasks))))
-            collected = _collect_round(
-                env, task_env, tasks, round_tasks, n_episodes, batch_timesteps, make_actor, on_step, to_env_actions
-            )
-            if collected is None:
-                return None
-            round_episodes, round_time = collected
+            assignment, quota, budget = _plan_round(env.num_envs, round_tasks, n_episodes, batch_timesteps)
+            if portable is not None:
+                assert workers is not None
+                task_env.set_tasks([tasks[i] for i in assignment])  # the driver's task records follow the workers'
+                per_env, round_time, records = workers(tasks, assignment, quota, budget, portable, to_env_actions)
+                if on_step is not None and not on_step(*_round_as_steps(records)):
+                    return None
+            else:
+                collected = _collect_round(
+                    env, task_env, tasks, assignment, quota, budget, make_actor, on_step, to_env_actions
+                )
+                if collected is None:
+                    return None
+                per_env, round_time = collected
             env_time += round_time
-            for i, task_episodes in round_episodes.items():
-                episodes[i] = task_episodes
+            for i in round_tasks:
+                episodes[i] = _task_episodes(per_env, np.flatnonzero(assignment == i), n_episodes, batch_timesteps, tasks[i])
     return episodes, env_time
+
+
+@dataclass
+class PolicyActors:
+    """``make_actor`` of :func:`collect_episodes` for :class:`~sb3_meta.common.meta_learner.TaskPolicies`.
+
+    A ``RayVecEnv`` collects whole rounds on its workers when the policies can travel (``policies.portable()``
+    gives a picklable copy, parameters sent once per round); otherwise the env steps in lockstep.
+    """
+
+    policies: Any
+    deterministic: bool
+
+    def __call__(self, assignment: np.ndarray) -> Actor:
+        return self.policies.actor(assignment, self.deterministic)
+
+    def portable(self) -> PolicyActors | None:
+        make_portable = getattr(self.policies, "portable", None)
+        copy = make_portable() if make_portable is not None else None
+        return None if copy is None else PolicyActors(copy, self.deterministic)
+
+
+def _plan_round(
+    n_envs: int, round_tasks: list[int], n_episodes: int | None, batch_timesteps: int | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Sub-env ``j`` runs task ``assignment[j]``, for ``quota[j]`` episodes or ``budget[j]`` steps."""
+    assignment = np.array([round_tasks[j % len(round_tasks)] for j in range(n_envs)])
+    quota = np.full(n_envs, np.iinfo(np.int64).max, dtype=np.int64)
+    budget = np.full(n_envs, np.iinfo(np.int64).max, dtype=np.int64)
+    for i in round_tasks:
+        envs = np.flatnonzero(assignment == i)
+        if n_episodes is not None:
+            quota[envs] = -(-n_episodes // len(envs))
+        else:
+            budget[envs] = -(-int(batch_timesteps) // len(envs))  # type: ignore[arg-type]
+    return assignment, quota, budget
+
+
+def _task_episodes(
+    per_env: list[list[Episode]], envs: np.ndarray, n_episodes: int | None, batch_timesteps: int | None, task: Any
+) -> list[Episode]:
+    """A task's episodes from its sub-envs, interleaved in sub-env order (the first of each, then the second...)."""
+    rounds = max(len(per_env[j]) for j in envs)
+    ordered = [per_env[j][r] for r in range(rounds) for j in envs if r < len(per_env[j])]
+    if not ordered:
+        raise ValueError(
+            f"batch_timesteps={batch_timesteps} is too small: no episode of task {task!r} ended within the steps of "
+            f"its {len(envs)} sub-envs. Give at least one horizon per sub-env."
+        )
+    return ordered if n_episodes is None else ordered[:n_episodes]
+
+
+def _round_as_steps(records: tuple[int, list[tuple[float, int]]]) -> tuple[np.ndarray, list[dict[str, Any]]]:
+    """A round collected elsewhere as ``on_step``'s arguments: one entry per env step, the ended episodes first."""
+    n_steps, ended = records
+    dones = np.zeros(n_steps, dtype=bool)
+    dones[: len(ended)] = True
+    infos: list[dict[str, Any]] = [{"episode": {"r": r, "l": length}} for r, length in ended]
+    return dones, infos + [{} for _ in range(n_steps - len(ended))]
 
 
 def _collect_round(
     env: VecEnv,
     task_env: Any,
     tasks: Sequence[Any],
-    round_tasks: list[int],
-    n_episodes: int | None,
-    batch_timesteps: int | None,
+    assignment: np.ndarray,
+    quota: np.ndarray,
+    budget: np.ndarray,
     make_actor: Callable[[np.ndarray], Actor],
     on_step: Callable[[np.ndarray, list[dict[str, Any]]], bool] | None,
     to_env_actions: Callable[[np.ndarray], np.ndarray],
-) -> tuple[dict[int, list[Episode]], float] | None:
+) -> tuple[list[list[Episode]], float] | None:
+    """Step ``env`` until every sub-env ran its quota of episodes or its budget of steps; the episodes of each sub-env."""
     n_envs = env.num_envs
-    assignment = np.array([round_tasks[j % len(round_tasks)] for j in range(n_envs)])
-    envs_of = {i: np.flatnonzero(assignment == i) for i in round_tasks}
-    # quota: episodes per sub-env; budget: steps per sub-env (MAML's fixed-timestep batches)
-    quota = np.full(n_envs, np.iinfo(np.int64).max, dtype=np.int64)
-    budget = np.full(n_envs, np.iinfo(np.int64).max, dtype=np.int64)
-    for envs in envs_of.values():
-        if n_episodes is not None:
-            quota[envs] = -(-n_episodes // len(envs))
-        else:
-            budget[envs] = -(-int(batch_timesteps) // len(envs))  # type: ignore[arg-type]
     task_env.set_tasks([tasks[i] for i in assignment])
     obs = env.reset()
     task_env.pop_episodes()
@@ -225,14 +287,33 @@ def _collect_round(
                     truncated=record.truncated,
                 )
             )
-    result: dict[int, list[Episode]] = {}
-    for i, envs in envs_of.items():
-        rounds = max(len(per_env[j]) for j in envs)
-        ordered = [per_env[j][r] for r in range(rounds) for j in envs if r < len(per_env[j])]
-        result[i] = ordered if n_episodes is None else ordered[:n_episodes]
-        if not result[i]:
-            raise ValueError(
-                f"batch_timesteps={batch_timesteps} is too small: no episode of task {tasks[i]!r} ended within "
-                f"{budget[envs[0]]} steps on each of its {len(envs)} sub-envs. Give at least one horizon per sub-env."
-            )
-    return result, env_time
+    return per_env, env_time
+
+
+def collect_round_here(
+    task_env: Any,
+    tasks: Sequence[Any],
+    assignment: np.ndarray,
+    quota: np.ndarray,
+    budget: np.ndarray,
+    make_actor: Callable[[np.ndarray], Actor],
+    to_env_actions: Callable[[np.ndarray], np.ndarray],
+) -> tuple[list[list[Episode]], float, tuple[int, list[tuple[float, int]]]]:
+    """One round of :func:`collect_episodes` on ``task_env`` (a worker's block of sub-envs, e.g. in a ``RayVecEnv``).
+
+    :return: the episodes of each sub-env, the seconds in ``env.step``, and ``(env steps, [(return, length)] of the
+        episodes that ended)`` for the caller's step counting and episode statistics
+    """
+    steps = [0]
+    ended: list[tuple[float, int]] = []
+
+    def count(dones: np.ndarray, infos: list[dict[str, Any]]) -> bool:
+        steps[0] += len(dones)
+        ended.extend((float(info["episode"]["r"]), int(info["episode"]["l"])) for info in infos if "episode" in info)
+        return True
+
+    with task_env.resampling_paused():
+        collected = _collect_round(task_env, task_env, tasks, assignment, quota, budget, make_actor, count, to_env_actions)
+    assert collected is not None
+    per_env, env_time = collected
+    return per_env, env_time, (steps[0], ended)

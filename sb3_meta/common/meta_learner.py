@@ -20,14 +20,13 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import partial
 from typing import TYPE_CHECKING, Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 from stable_baselines3.common.type_aliases import PolicyPredictor
 
 from sb3_meta.common.checks import check_count, check_spaces_match
-from sb3_meta.common.collection import Actor, Episode, collect_episodes
+from sb3_meta.common.collection import Actor, Episode, PolicyActors, collect_episodes
 from sb3_meta.vec_env.task_vec_env import get_task_vec_env
 
 if TYPE_CHECKING:
@@ -159,17 +158,13 @@ def run_meta_test(
         if step == n_steps and not collect_final:
             break
         collected = collect_episodes(
-            env, tasks, episodes, partial(_actor_of, policies[-1], deterministic), batch_timesteps=batch_timesteps
+            env, tasks, episodes, PolicyActors(policies[-1], deterministic), batch_timesteps=batch_timesteps
         )
         assert collected is not None  # no on_step callback: collection always completes
         rounds.append(collected[0])
         if step < n_steps:
             policies.append(learner.adapt_to_episodes(rounds, inner_lr=inner_lr))
     return MetaTestRun(rounds, policies)
-
-
-def _actor_of(policies: TaskPolicies, deterministic: bool, assignment: np.ndarray) -> Actor:
-    return policies.actor(assignment, deterministic)
 
 
 def adapt_to_task(

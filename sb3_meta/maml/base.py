@@ -29,6 +29,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_meta.common.buffers import Episode, EpisodeBatch, collect_episodes
 from sb3_meta.common.checks import check_count, check_number, check_range, check_spaces_match, check_step_sizes
+from sb3_meta.common.collection import PolicyActors
 from sb3_meta.common.maml.functional import (
     InnerStepSizes,
     PolicyFunctional,
@@ -259,11 +260,10 @@ class MetaOnPolicyAlgorithm(InnerLoopMixin, AtomicSaveLoadMixin, BaseAlgorithm):
         :return: the episodes as an :class:`EpisodeBatch`
         """
         policies = MAMLTaskPolicies(self, adapted, len(tasks))
-        n_envs = env.num_envs
 
         def on_step(dones: np.ndarray, infos: list[dict[str, Any]]) -> bool:
             assert callback is not None
-            self.num_timesteps += n_envs
+            self.num_timesteps += len(dones)  # one per sub-env; a whole round at once when a RayVecEnv collected it
             callback.update_locals(locals())
             if not callback.on_step():
                 return False
@@ -275,7 +275,7 @@ class MetaOnPolicyAlgorithm(InnerLoopMixin, AtomicSaveLoadMixin, BaseAlgorithm):
             env,
             tasks,
             n_episodes,
-            lambda assignment: policies.actor(assignment, deterministic),
+            PolicyActors(policies, deterministic),
             on_step if callback is not None else None,
             batch_timesteps=batch_timesteps,
         )

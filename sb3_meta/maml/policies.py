@@ -12,12 +12,12 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.policies import ActorCriticPolicy
 
-from sb3_meta.common.maml.functional import stack_parameters
+from sb3_meta.common.maml.functional import PolicyFunctional, stack_parameters
 
 if TYPE_CHECKING:
     from sb3_meta.maml.base import MetaOnPolicyAlgorithm
 
-__all__ = ["AdaptedPolicy", "MAMLTaskPolicies", "MlpPolicy"]
+__all__ = ["AdaptedPolicy", "MAMLTaskPolicies", "MlpPolicy", "PortableMAMLPolicies"]
 
 MlpPolicy = ActorCriticPolicy
 Params = dict[str, th.Tensor]
@@ -110,6 +110,10 @@ class MAMLTaskPolicies:
 
         return act
 
+    def portable(self) -> PortableMAMLPolicies:
+        """A picklable copy (the policy's constructor arguments and weights, the adapted parameters, on the CPU)."""
+        return PortableMAMLPolicies(self)
+
     def predictor(self, index: int) -> AdaptedPolicy:
         if not 0 <= index < self._n_tasks:
             raise IndexError(f"task index {index} is out of range for {self._n_tasks} tasks.")
@@ -118,3 +122,47 @@ class MAMLTaskPolicies:
             theta, _ = functional.split(functional.parameters())
             return AdaptedPolicy(self.model, {k: v.detach() for k, v in theta.items()})
         return AdaptedPolicy(self.model, {name: value[index] for name, value in self.adapted.items()})
+
+
+class _Rebuilt:
+    """What ``MAMLTaskPolicies.actor`` needs of a model, rebuilt in another process."""
+
+    def __init__(self, policy: ActorCriticPolicy, adapted_names: list[str]) -> None:
+        self.policy = policy
+        self.functional = PolicyFunctional(policy, adapted_names)
+        self.device = th.device("cpu")
+        self.action_space = policy.action_space
+
+
+#: per process: (policy class, constructor arguments) -> the rebuilt policy, whose weights each round overwrites
+_REBUILT: dict[tuple[type, str], _Rebuilt] = {}
+
+
+class PortableMAMLPolicies:
+    """:class:`MAMLTaskPolicies` that travel to a ``RayVecEnv`` worker: sent once per round, rebuilt there once.
+
+    :param policies: the policies to copy
+    """
+
+    def __init__(self, policies: MAMLTaskPolicies) -> None:
+        model = policies.model
+        self.policy_class = type(model.policy)
+        self.policy_kwargs = model.policy._get_constructor_parameters()
+        self.state = {name: value.detach().cpu() for name, value in model.policy.state_dict().items()}
+        self.adapted_names = list(model.functional.adapted_names)
+        self.adapted = None if policies.adapted is None else {k: v.cpu() for k, v in policies.adapted.items()}
+        self.n_tasks = policies.n_tasks
+
+    def actor(self, assignment: np.ndarray, deterministic: bool) -> Any:
+        th.set_num_threads(1)  # a worker's small forwards; its cores are the other workers'
+        key = (
+            self.policy_class,
+            repr(sorted(self.policy_kwargs.items(), key=lambda item: item[0])) + repr(self.adapted_names),
+        )
+        if key not in _REBUILT:
+            policy = self.policy_class(**self.policy_kwargs)
+            assert isinstance(policy, ActorCriticPolicy)
+            _REBUILT[key] = _Rebuilt(policy, self.adapted_names)
+        rebuilt = _REBUILT[key]
+        rebuilt.policy.load_state_dict(self.state)
+        return MAMLTaskPolicies(rebuilt, self.adapted, self.n_tasks).actor(assignment, deterministic)  # type: ignore[arg-type]

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import time
 import warnings
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -73,6 +74,16 @@ class _EnvWorker:
     def get_images(self) -> list[np.ndarray | None]:
         return list(self.venv.get_images())
 
+    def collect_round(self, tasks: Any, assignment: Any, quota: Any, budget: Any, make_actor: Any, to_env_actions: Any,
+                      check_finite: bool) -> Any:  # fmt: skip
+        """One round of the collector on this block, with the policies sent along (whole episodes, no round trips)."""
+        from sb3_meta.common.collection import collect_round_here
+        from sb3_meta.vec_env.task_vec_env import TaskVecEnv
+
+        if getattr(self, "task_env", None) is None:
+            self.task_env = TaskVecEnv(self.venv, check_finite=check_finite)
+        return collect_round_here(self.task_env, tasks, assignment, quota, budget, make_actor, to_env_actions)
+
     def where(self) -> tuple[int, str]:
         """The actor's process id and Ray node id (tests kill the process; the cluster test checks placement)."""
         import ray
@@ -91,6 +102,16 @@ def _import_ray() -> Any:
             "RayVecEnv needs Ray: install it with `pip install sb3_meta[ray]` (or `pip install ray`)."
         ) from error
     return ray
+
+
+def _free_cpus(ray: Any, wait_for: float, patience: float = 10.0) -> float:
+    """The CPUs no actor holds (another env's workers do until Ray has released them: wait up to ``patience`` s)."""
+    deadline = time.monotonic() + patience
+    free = float(ray.available_resources().get("CPU", 0.0))
+    while free < wait_for and time.monotonic() < deadline:
+        time.sleep(0.1)
+        free = float(ray.available_resources().get("CPU", 0.0))
+    return free
 
 
 def _concatenate(parts: Sequence[Any]) -> Any:
@@ -114,6 +135,9 @@ class RayVecEnv(VecEnv):
     :param timeout: seconds a step, reset or env call may take before it is an error (``None``: no limit)
     :param spread: ask Ray to place the actors on different nodes (``"SPREAD"`` scheduling)
     :param ray_init_kwargs: more arguments of ``ray.init`` when this env starts or joins Ray (``num_cpus``...)
+    :param collect_on_workers: let sb3_meta's collector run whole rounds of episodes on the workers, the policy sent
+        once per round (MAML-style learners; MQL's policies do not travel and step in lockstep). ``False``: always
+        lockstep. Either way the env is an ordinary VecEnv for everything else.
     """
 
     def __init__(
@@ -125,8 +149,11 @@ class RayVecEnv(VecEnv):
         timeout: float | None = 300.0,
         spread: bool = True,
         ray_init_kwargs: dict[str, Any] | None = None,
+        collect_on_workers: bool = True,
     ) -> None:
         ray = _import_ray()
+        if not collect_on_workers:
+            self.collect_round_on_workers = None  # type: ignore[assignment]  # the collector then steps in lockstep
         n_envs = check_count("number of env functions", len(env_fns))
         cpus_per_worker = check_number("cpus_per_worker", cpus_per_worker, non_negative=True)
         self.timeout = None if timeout is None else check_number("timeout", timeout, positive=True)
@@ -136,7 +163,7 @@ class RayVecEnv(VecEnv):
             self._owns_ray = address is None
         elif address is not None:
             warnings.warn(f"Ray is already running in this process: RayVecEnv uses it, not address={address!r}.", stacklevel=2)
-        total_cpus = float(ray.cluster_resources().get("CPU", 0.0))
+        total_cpus = _free_cpus(ray, wait_for=cpus_per_worker * (num_workers or 1))
         if num_workers is None:
             fits = int(total_cpus // cpus_per_worker) if cpus_per_worker > 0 else n_envs
             num_workers = max(1, min(n_envs, fits))
@@ -147,7 +174,7 @@ class RayVecEnv(VecEnv):
             self._shutdown(ray)
             raise ValueError(
                 f"{num_workers} workers x {cpus_per_worker:g} CPUs need {num_workers * cpus_per_worker:g} CPUs, the Ray "
-                f"cluster has {total_cpus:g}: the actors would wait forever. Use fewer workers, cpus_per_worker, or nodes."
+                f"cluster has {total_cpus:g} free: the actors would wait forever. Use fewer workers or cpus_per_worker."
             )
         #: sub-env indices of each worker: contiguous blocks, the first ``n_envs % num_workers`` one sub-env larger
         self.worker_envs: list[list[int]] = [block.tolist() for block in np.array_split(np.arange(n_envs), num_workers)]
@@ -282,6 +309,33 @@ class RayVecEnv(VecEnv):
     def get_images(self) -> Sequence[np.ndarray | None]:
         results = self._get([worker.get_images.remote() for worker in self.workers], range(len(self.workers)), "render")
         return [image for images in results for image in images]
+
+    def collect_round_on_workers(
+        self,
+        tasks: Sequence[Any],
+        assignment: np.ndarray,
+        quota: np.ndarray,
+        budget: np.ndarray,
+        make_actor: Any,
+        to_env_actions: Callable[[np.ndarray], np.ndarray],
+        check_finite: bool = True,
+    ) -> tuple[list[list[Any]], float, tuple[int, list[tuple[float, int]]]]:
+        """Run one round of :func:`~sb3_meta.common.collection.collect_episodes` on the workers, each on its block.
+
+        The collector calls this when ``collect_on_workers`` is set and the policies can travel: the policy
+        goes out once, whole episodes come back. ``None`` as the method means: step in lockstep.
+        """
+        refs = [
+            worker.collect_round.remote(tasks, assignment[envs[0] : envs[-1] + 1], quota[envs[0] : envs[-1] + 1],
+                                        budget[envs[0] : envs[-1] + 1], make_actor, to_env_actions, check_finite)
+            for worker, envs in zip(self.workers, self.worker_envs)
+        ]  # fmt: skip
+        results = self._get(refs, range(len(self.workers)), "collection")
+        per_env = [episodes for result in results for episodes in result[0]]
+        env_time = max(result[1] for result in results)  # the workers step at the same time
+        n_steps = sum(result[2][0] for result in results)
+        ended = [episode for result in results for episode in result[2][1]]
+        return per_env, env_time, (n_steps, ended)
 
     def worker_locations(self) -> list[tuple[int, str]]:
         """``(process id, Ray node id)`` of every worker."""

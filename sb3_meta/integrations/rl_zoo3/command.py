@@ -8,6 +8,7 @@ import importlib
 import os
 import sys
 from collections.abc import Iterator, Sequence
+from typing import Any
 
 import rl_zoo3.train
 
@@ -31,12 +32,34 @@ def _train_arguments(argv: Sequence[str]) -> argparse.Namespace:
     return args
 
 
+def _ray_options(argv: list[str]) -> tuple[list[str], dict[str, Any] | None]:
+    """Take ``--vec-env ray``, ``--ray-address`` and ``--ray-workers`` out of ``argv`` (the zoo's parser knows none)."""
+    parser = argparse.ArgumentParser(add_help=False)
+    parser.add_argument("--vec-env", default="dummy")
+    parser.add_argument("--ray-address")
+    parser.add_argument("--ray-workers", type=int)
+    args, rest = parser.parse_known_args(argv)
+    if args.vec_env != "ray":
+        if args.ray_address or args.ray_workers:
+            raise ZooUsageError("--ray-address and --ray-workers go with --vec-env ray.")
+        return argv, None
+    if args.ray_workers is not None and args.ray_workers < 1:
+        raise ZooUsageError(f"--ray-workers must be at least 1, got {args.ray_workers}.")
+    options: dict[str, Any] = {"address": args.ray_address}
+    if args.ray_workers is not None:
+        options["num_workers"] = args.ray_workers
+    return rest, options
+
+
 @contextlib.contextmanager
-def _zoo_running(argv: Sequence[str]) -> Iterator[None]:
+def _zoo_running(argv: Sequence[str], ray_options: dict[str, Any] | None = None) -> Iterator[None]:
     """``rl_zoo3.train.train()`` reads ``sys.argv`` and builds ``rl_zoo3.train.ExperimentManager``: set both."""
     original_argv, original_manager = sys.argv, rl_zoo3.train.ExperimentManager
     sys.argv = ["python -m sb3_meta train", *argv]
-    rl_zoo3.train.ExperimentManager = MetaExperimentManager  # type: ignore[misc]
+    manager: type = MetaExperimentManager
+    if ray_options is not None:
+        manager = type("RayMetaExperimentManager", (MetaExperimentManager,), {"ray_options": ray_options})
+    rl_zoo3.train.ExperimentManager = manager  # type: ignore[misc, assignment]
     try:
         yield
     finally:
@@ -48,7 +71,9 @@ def train(argv: Sequence[str]) -> None:
     """``python -m sb3_meta train ...``: check the command line, then run ``rl_zoo3.train.train()`` with sb3_meta registered.
 
     Every zoo flag keeps its meaning (``-n``, ``--seed``, ``-f``, ``-conf``, ``--eval-freq``, ``--save-freq``,
-    ``-params``, ``-optimize``...). Without ``-conf``, sb3_meta's algorithms read ``sb3_meta/zoo_configs/<algo>.yml``
+    ``-params``, ``-optimize``...), and ``--vec-env ray`` (with ``--ray-address ADDRESS``, ``--ray-workers N``) puts the
+    training env's sub-envs in Ray actors (:class:`~sb3_meta.vec_env.RayVecEnv`). Without ``-conf``, sb3_meta's
+    algorithms read ``sb3_meta/zoo_configs/<algo>.yml``
     (:func:`~sb3_meta.integrations.rl_zoo3.registration.default_config_path`), the zoo's own algorithms the zoo's
     files; :class:`MetaExperimentManager` checks the block before anything is built.
 
@@ -56,7 +81,7 @@ def train(argv: Sequence[str]) -> None:
     :raises ZooUsageError: unknown algorithm or env id, missing hyperparameter file or block, a key the
         algorithm does not accept, a missing ``--trained-agent``
     """
-    argv = list(argv)
+    argv, ray_options = _ray_options(list(argv))
     args = _train_arguments(argv)
     if args.n_timesteps == 0 or args.n_timesteps < -1:
         raise ZooUsageError(f"-n/--n-timesteps must be a positive number of env steps, got {args.n_timesteps}.")
@@ -69,5 +94,5 @@ def train(argv: Sequence[str]) -> None:
         check_env_id(args.env, check_algo(args.algo))
         if args.trained_agent and not (args.trained_agent.endswith(".zip") and os.path.isfile(args.trained_agent)):
             raise ZooUsageError(f"--trained-agent {args.trained_agent} is not a saved model (.zip file).")
-    with _zoo_running(argv):
+    with _zoo_running(argv, ray_options):
         rl_zoo3.train.train()

@@ -31,7 +31,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import make_output_format
 from stable_baselines3.common.utils import configure_logger
-from stable_baselines3.common.vec_env import VecEnv, VecFrameStack
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecFrameStack
 
 from sb3_meta.integrations.rl_zoo3.callbacks import MetaTrialEvalCallback, MetaZooEvalCallback, SaveVecNormalizeCallback
 from sb3_meta.integrations.rl_zoo3.checks import ZooUsageError, check_hyperparameters
@@ -66,6 +66,14 @@ class MetaExperimentManager(ExperimentManager):
                 raise ZooUsageError(f"sb3_meta is installed without zoo_configs/{algo}.yml; pass a file with -conf FILE.")
             config = str(path)
         super().__init__(args, algo, env_id, log_folder, *zoo_args, **{**zoo_kwargs, "config": config})
+        if self.ray_options is not None and self.is_meta:
+            from sb3_meta.vec_env import RayVecEnv
+
+            self.vec_env_class = RayVecEnv  # the training env's sub-envs in Ray actors; evaluation stays local
+            self.vec_env_kwargs = {**(self.vec_env_kwargs or {}), **self.ray_options}
+
+    #: ``RayVecEnv`` arguments when ``train --vec-env ray`` was given (``None``: the zoo's ``--vec-env``)
+    ray_options: dict[str, Any] | None = None
 
     @property
     def is_meta(self) -> bool:
@@ -127,8 +135,8 @@ class MetaExperimentManager(ExperimentManager):
             split="test" if eval_env else "train",
             seed=self.seed,
             env_kwargs=self.eval_env_kwargs if eval_env else self.env_kwargs,
-            vec_env_class=self.vec_env_class,  # type: ignore[arg-type]
-            vec_env_kwargs=self.vec_env_kwargs,
+            vec_env_class=DummyVecEnv if eval_env and self.ray_options is not None else self.vec_env_class,  # type: ignore[arg-type]
+            vec_env_kwargs=None if eval_env and self.ray_options is not None else self.vec_env_kwargs,
             env_wrapper=self.env_wrapper,
             vec_env_wrapper=self.vec_env_wrapper,
             monitor_filename=None if eval_env or no_log else self.save_path,
