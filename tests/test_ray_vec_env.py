@@ -89,7 +89,7 @@ def test_same_tasks_observations_and_returns_as_dummy_vec_env(local_ray, env_id)
         dummy.close(), remote.close()
 
 
-@pytest.mark.parametrize("algo", ["meta_trpo", "mql"])
+@pytest.mark.parametrize("algo", ["meta_trpo", "meta_ppo", "mql"])
 def test_algorithms_train_and_evaluate_on_ray(local_ray, algo):
     from tests.conftest import TINY, TINY_STEPS
 
