@@ -1,0 +1,216 @@
+"""HalfCheetahDir / HalfCheetahVel at MAML's setting: train, evaluate, report, one run per (algorithm, seed).
+
+The MAML paper's setting (Finn et al. 2017, Sec. 5.3): 2x100 ReLU, 40 tasks x 20 episodes per meta-iteration,
+H=200, inner step 0.1, KL bound 0.01. Each meta-iteration is 320k env steps (pre- and post-adaptation), so
+``--iterations 63`` is the 20M-step budget of issue #13. Targets: return after one step 293 (MAML paper,
+HalfCheetahDir), 170 / 363 (ANIL paper's MAML / ANIL); HalfCheetahVel -139 / -121 (ANIL paper).
+
+    python benchmarks/cheetah_reproduce.py train --env cheetah_dir --algo meta_trpo --seed 0 --iterations 63
+    python benchmarks/cheetah_reproduce.py evaluate        # every trained model, 0/1/2 steps on the test tasks
+    python benchmarks/cheetah_reproduce.py report          # table + curves into docs/results.md and docs/img
+
+Files: ``benchmarks/results/<env>/<algo>_seed<k>/`` (``progress.csv``, ``run.json``, ``eval.json``) and the model
+``benchmarks/models/<env>/<algo>_seed<k>.zip``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import pathlib
+import platform
+import time
+from typing import Any
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.logger import configure
+
+import sb3_meta
+from sb3_meta.common.evaluation import evaluate_adaptation
+from sb3_meta.common.io import atomic_write_text, save_figure
+from sb3_meta.maml import MetaTRPO
+
+ROOT = pathlib.Path(__file__).resolve().parent
+DOCS = ROOT.parent / "docs"
+ALGOS: dict[str, dict[str, Any]] = {"meta_trpo": {}, "anil_trpo": {"adapt_layers": "head"}}
+LABELS = {"meta_trpo": "MetaTRPO (MAML)", "anil_trpo": "MetaTRPO, adapt_layers='head' (ANIL)"}
+SETTING = {
+    "meta_batch_size": 40,
+    "episodes_per_task": 20,
+    "inner_lr": 0.1,
+    "target_kl": 0.01,
+    "policy_kwargs": {"net_arch": [100, 100], "activation_fn": th.nn.ReLU},
+}
+STEPS_PER_ITERATION = 40 * 20 * 200 * 2
+ENVS = {
+    "cheetah_dir": {
+        "make": sb3_meta.HalfCheetahDirEnv,
+        "test_tasks": 2,
+        "paper": {"meta_trpo": (293.0, "MAML paper, Table 5"), "anil_trpo": (363.0, "ANIL paper")},
+        "target": 170.0,
+    },
+    "cheetah_vel": {
+        "make": sb3_meta.HalfCheetahVelEnv,
+        "test_tasks": 40,
+        "paper": {"meta_trpo": (-139.0, "ANIL paper (MAML)"), "anil_trpo": (-121.0, "ANIL paper (ANIL)")},
+        "target": -139.0,
+    },
+}
+ADAPT_STEPS, EVAL_SEED = (0, 1, 2), 2017
+
+
+def machine() -> str:
+    return f"{platform.machine()}, {os.cpu_count()} cores, {platform.python_implementation()} {platform.python_version()}"
+
+
+def train(args: argparse.Namespace) -> None:
+    name = f"{args.algo}_seed{args.seed}"
+    folder, models = ROOT / "results" / args.env / name, ROOT / "models" / args.env
+    folder.mkdir(parents=True, exist_ok=True)
+    models.mkdir(parents=True, exist_ok=True)
+    env = ENVS[args.env]["make"](n_envs=40, seed=args.seed)  # one sub-env per task, 20 episodes each
+    kwargs = {**SETTING, **ALGOS[args.algo]}
+    model = MetaTRPO("MlpPolicy", env, seed=args.seed, update_threads=args.update_threads, **kwargs)
+    model.set_logger(configure(str(folder), ["csv"]))
+    record: dict[str, Any] = {
+        "benchmark": args.env,
+        "algo": args.algo,
+        "seed": args.seed,
+        "iterations": args.iterations,
+        "settings": {k: (str(v) if k == "policy_kwargs" else v) for k, v in kwargs.items()},
+        "command": f"python benchmarks/cheetah_reproduce.py train --env {args.env} --algo {args.algo} --seed {args.seed} "
+        f"--iterations {args.iterations}",
+        "machine": machine(),
+        "started": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "status": "running",
+    }
+    atomic_write_text(folder / "run.json", json.dumps(record, indent=2))
+    start = time.perf_counter()
+    model.learn(args.iterations * STEPS_PER_ITERATION)
+    model.save(models / f"{name}.zip")
+    record.update(
+        status="done",
+        finished=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        train_time_s=time.perf_counter() - start,
+        env_steps=model.num_timesteps,
+        model=str((models / f"{name}.zip").relative_to(ROOT.parent)),
+    )
+    atomic_write_text(folder / "run.json", json.dumps(record, indent=2))
+    env.close()
+    print(f"{args.env}/{name}: {args.iterations} iterations in {record['train_time_s']:.0f} s")
+
+
+def evaluate(args: argparse.Namespace) -> None:
+    for env_name, spec in ENVS.items():
+        results_dir = ROOT / "results" / env_name
+        if not results_dir.is_dir():
+            continue
+        n_tasks = spec["test_tasks"]
+        env = spec["make"](n_envs=n_tasks, seed=EVAL_SEED, split="test")
+        tasks = env.sample_tasks(n_tasks, split="test", seed=EVAL_SEED, replace=False) if n_tasks == 2 else None
+        for folder in sorted(results_dir.iterdir()):
+            model_file = ROOT / "models" / env_name / f"{folder.name}.zip"
+            if not model_file.exists() or ((folder / "eval.json").exists() and not args.force):
+                continue
+            model = MetaTRPO.load(model_file, device="cpu")
+            th.manual_seed(EVAL_SEED)
+            result = evaluate_adaptation(
+                model, env, n_tasks=n_tasks, tasks=tasks, seed=EVAL_SEED, adapt_steps=ADAPT_STEPS, episodes_per_task=20
+            )
+            print(f"{env_name}/{folder.name}\n{result.table()}", flush=True)
+            payload = {"summary": result.summary(), "step_sizes": result.step_sizes, "tasks": [str(t) for t in result.tasks],
+                       "episodes_per_task": 20, "date": datetime.date.today().isoformat()}  # fmt: skip
+            atomic_write_text(folder / "eval.json", json.dumps(payload, indent=2))
+        env.close()
+
+
+def report(args: argparse.Namespace) -> None:
+    import matplotlib.pyplot as plt
+    import pandas as pd
+
+    lines = [
+        "<!-- cheetah:begin -->",
+        "## HalfCheetahDir / HalfCheetahVel at MAML's setting (issue #13)",
+        "",
+        "Generated by `python benchmarks/cheetah_reproduce.py report` from `benchmarks/results/cheetah_*/` "
+        "(do not edit by hand). MAML's setting: 40 tasks x 20 episodes x H=200 per meta-iteration (320k env steps, "
+        "pre- and post-adaptation), 2x100 ReLU, inner step 0.1, KL 0.01, HVPs on a quarter of the tasks. Meta-test: "
+        "20 episodes per task before adaptation and after each step (step sizes 0.1, then 0.05).",
+        "",
+        "| env | algorithm | seed | iterations | env steps | wall | after 0 steps | after 1 step | after 2 steps "
+        "| paper (1 step) | target |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]  # fmt: skip
+    for env_name, spec in ENVS.items():
+        results_dir = ROOT / "results" / env_name
+        if not results_dir.is_dir():
+            continue
+        fig, ax = plt.subplots(figsize=(6, 3.6))
+        for folder in sorted(results_dir.iterdir()):
+            run_file, eval_file = folder / "run.json", folder / "eval.json"
+            if not run_file.exists():
+                continue
+            run = json.loads(run_file.read_text())
+            progress = pd.read_csv(folder / "progress.csv")
+            steps = progress["time/total_timesteps"] / 1e6
+            ax.plot(steps, progress["meta/post_adaptation_return"], label=f"{folder.name}, after 1 step")
+            ax.plot(steps, progress["meta/pre_adaptation_return"], "--", alpha=0.6, label=f"{folder.name}, before")
+            if not eval_file.exists():
+                continue
+            rows = {row["steps"]: row for row in json.loads(eval_file.read_text())["summary"]}
+            paper, source = spec["paper"][run["algo"]]
+            after = rows[1]["return_mean"]
+            cells = [f"{rows[k]['return_mean']:.1f} ± {rows[k]['return_std']:.1f}" for k in ADAPT_STEPS]
+            met = "met" if after >= spec["target"] else "not met"
+            budget = f"{run['iterations']} | {run['env_steps'] / 1e6:.1f}M | {run['train_time_s'] / 60:.0f} min"
+            lines.append(
+                f"| {env_name} | {LABELS[run['algo']]} | {run['seed']} | {budget} | {' | '.join(cells)} "
+                f"| {paper:g} ({source}) | ≥ {spec['target']:g}: {met} |"
+            )
+        ax.set_xlabel("env steps (millions)")
+        ax.set_ylabel("mean return over the meta-batch")
+        ax.set_title(f"{env_name}: training curves")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+        image = DOCS / "img" / f"{env_name}_curves.png"
+        save_figure(fig, image)
+        lines += ["", f"![{env_name} curves](img/{image.name})", ""]
+    lines.append("<!-- cheetah:end -->")
+    results_md = DOCS / "results.md"
+    text = results_md.read_text()
+    section = "\n".join(lines)
+    if "<!-- cheetah:begin -->" in text:
+        start, end = text.index("<!-- cheetah:begin -->"), text.index("<!-- cheetah:end -->") + len("<!-- cheetah:end -->")
+        text = text[:start] + section + text[end:]
+    else:
+        text = text.rstrip() + "\n\n" + section + "\n"
+    atomic_write_text(results_md, text)
+    print(section)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--num-threads", type=int, default=1)
+    commands = parser.add_subparsers(dest="command", required=True)
+    train_parser = commands.add_parser("train")
+    train_parser.add_argument("--env", choices=list(ENVS), default="cheetah_dir")
+    train_parser.add_argument("--algo", choices=list(ALGOS), required=True)
+    train_parser.add_argument("--seed", type=int, default=0)
+    train_parser.add_argument("--iterations", type=int, default=63)
+    train_parser.add_argument("--update-threads", type=int, default=None)
+    train_parser.set_defaults(func=train)
+    eval_parser = commands.add_parser("evaluate")
+    eval_parser.add_argument("--force", action="store_true")
+    eval_parser.set_defaults(func=evaluate)
+    commands.add_parser("report").set_defaults(func=report)
+    args = parser.parse_args()
+    th.set_num_threads(args.num_threads)
+    np.set_printoptions(precision=3)
+    args.func(args)
+
+
+if __name__ == "__main__":
+    main()
