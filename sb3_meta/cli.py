@@ -16,6 +16,7 @@ gets one ``error:`` line on stderr and exit status 2.
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import sys
 import time
@@ -247,6 +248,14 @@ def plot_adaptation(result: Any, path: str, title: str) -> str:
     return path
 
 
+def _import_gym_packages(modules: list[str]) -> None:
+    for module in dict.fromkeys(modules):
+        try:
+            importlib.import_module(module)
+        except ImportError as error:
+            raise UsageError(f"--gym-packages: cannot import {module!r} ({error}).") from error
+
+
 def evaluate(args: argparse.Namespace) -> int:
     """Meta-test a trained model folder: return and success before adaptation and after each step, on held-out tasks."""
     _set_threads(args.num_threads)
@@ -259,7 +268,9 @@ def evaluate(args: argparse.Namespace) -> int:
         folder = zoo.run_folder(args.log_folder, args.algo, args.env, args.exp_id)
     else:
         folder = Path(args.folder)
+    _import_gym_packages(args.gym_packages)  # modules that register the run's env, before the run folder is read
     run = zoo.load_zoo_run(folder)
+    _import_gym_packages(list(run.args.get("gym_packages") or []))  # and those the run was trained with
     if not zoo.is_meta_algorithm(run.algo):
         raise UsageError(
             f"{folder} holds a {run.algo} run: evaluate meta-tests sb3_meta's algorithms "
@@ -448,6 +459,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="test-time step sizes, one per step, the last repeating (default: the model's, MAML's alpha then alpha/2)",
     )
     evaluate_parser.add_argument("--n-envs", type=positive_int, help="sub-envs (default: as in training)")
+    evaluate_parser.add_argument(
+        "--gym-packages",
+        nargs="+",
+        default=[],
+        help="modules to import first, which register the env (as the zoo's flag; the run's own are imported too)",
+    )
     evaluate_parser.add_argument("--seed", type=int, default=0, help="seeds the task draw and the env")
     evaluate_parser.add_argument("--plot", help="plot path (default: <folder>/adaptation.png; '' for none)")
     evaluate_parser.add_argument("--json", help="also write the numbers to this JSON file")

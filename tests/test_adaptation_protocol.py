@@ -118,3 +118,25 @@ def test_meta_eval_callback_writes_the_zoo_keys(tmp_path):
     assert np.all((data["ep_lengths"] >= 1) & (data["ep_lengths"] <= 20))
     np.testing.assert_allclose(data["results"], data["returns"][:, -1])  # after the most steps
     assert data["returns"].shape == (n_evals, 2, 3) and list(data["adapt_steps"]) == [0, 1]
+
+
+def test_evaluation_takes_any_vec_env_of_meta_envs_as_learn_does():
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from sb3_meta import MetaEvalCallback
+    from sb3_meta.envs import Navigation2D
+    from tests.conftest import make_tiny
+
+    model = make_tiny("meta_trpo")
+    plain = DummyVecEnv([lambda: Navigation2D(max_episode_steps=20) for _ in range(2)])
+    result = evaluate_adaptation(model, plain, n_tasks=2, adapt_steps=(0, 1), episodes_per_task=1, seed=0)
+    assert result.returns[1].shape == (2,)
+    callback = MetaEvalCallback(eval_env=plain, n_tasks=2, eval_freq=1, verbose=0)
+    model.learn(1, callback=callback)
+    assert len(callback.results) >= 1
+
+
+def test_unhashable_tasks_get_a_clear_error():
+    env = sb3_meta.Navigation2DEnv(n_envs=2, seed=0)
+    with pytest.raises(TypeError, match=r"cannot be hashed.*frozen dataclass"):
+        env.set_tasks({"goal": (0.1, 0.2)})

@@ -8,10 +8,10 @@ from typing import Any
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.type_aliases import GymEnv
 
 from sb3_meta.common.checks import check_count, check_step_sizes
 from sb3_meta.common.evaluation import AdaptationResult, evaluate_adaptation, save_evaluations
-from sb3_meta.vec_env import TaskVecEnv
 
 __all__ = ["MetaEvalCallback"]
 
@@ -24,7 +24,7 @@ class MetaEvalCallback(BaseCallback):
     optionally writes every evaluation to ``log_path/evaluations.npz`` (with SB3's ``EvalCallback`` keys, so
     rl-zoo's plot scripts read it: :func:`~sb3_meta.common.evaluation.save_evaluations`).
 
-    :param eval_env: the task distribution to evaluate on (default: the training env)
+    :param eval_env: the task distribution to evaluate on (default: the training env): any VecEnv of ``MetaEnv`` s
     :param split: the split of the evaluation tasks
     :param n_tasks: tasks per evaluation
     :param adapt_steps: numbers of inner steps to report
@@ -40,7 +40,7 @@ class MetaEvalCallback(BaseCallback):
 
     def __init__(
         self,
-        eval_env: TaskVecEnv | None = None,
+        eval_env: GymEnv | None = None,
         split: str = "test",
         n_tasks: int = 10,
         adapt_steps: Sequence[int] = (0, 1),

@@ -9,12 +9,13 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from stable_baselines3.common.type_aliases import GymEnv
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize, sync_envs_normalization, unwrap_vec_wrapper
 
 from sb3_meta.common.buffers import EpisodeBatch
 from sb3_meta.common.checks import check_count
 from sb3_meta.common.meta_learner import MetaLearner, run_meta_test
-from sb3_meta.vec_env import TaskVecEnv, get_task_vec_env
+from sb3_meta.vec_env import as_task_vec_env, get_task_vec_env
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -120,7 +121,7 @@ class AdaptationResult:
 
 def evaluate_adaptation(
     model: Any,
-    env: TaskVecEnv | None = None,
+    env: GymEnv | str | None = None,
     split: str = "test",
     n_tasks: int = 10,
     adapt_steps: Sequence[int] = (0, 1, 2, 3),
@@ -140,7 +141,8 @@ def evaluate_adaptation(
     over-represented). The model's meta-parameters are not changed.
 
     :param model: a :class:`~sb3_meta.common.meta_learner.MetaLearner` (MetaTRPO, MetaPPO, MQL...)
-    :param env: the task distribution (default: the model's env)
+    :param env: the task distribution (default: the model's env): a TaskVecEnv, a VecEnv of ``MetaEnv`` s, a
+        ``MetaEnv`` or an env id, as ``learn()`` accepts
     :param split: the split to draw tasks from (``"test"`` for held-out tasks)
     :param n_tasks: how many tasks
     :param adapt_steps: the numbers of inner steps to report (0 = before adaptation)
@@ -160,7 +162,7 @@ def evaluate_adaptation(
     frozen while evaluating (and copied from the model's env first when ``env`` is another one), as in SB3's
     ``EvalCallback``.
     """
-    env = env if env is not None else model.env
+    env = model.env if env is None else as_task_vec_env(env, None, None)  # any VecEnv of MetaEnvs, as learn() takes
     if not isinstance(adapt_steps, Sequence) or isinstance(adapt_steps, str) or not adapt_steps:
         raise ValueError(f"adapt_steps must be a non-empty sequence of non-negative integers, got {adapt_steps!r}.")
     steps = tuple(sorted({check_count("adapt_steps", k, minimum=0) for k in adapt_steps}))

@@ -56,6 +56,17 @@ def check_meta_vec_env(venv: VecEnv) -> None:
         )
 
 
+def _check_hashable(task: Any) -> None:
+    try:
+        hash(task)
+    except TypeError as error:
+        raise TypeError(
+            f"Task {task!r} cannot be hashed: sb3_meta groups episodes by task (episodes_by_task, MQL's replay index), "
+            "so tasks must be hashable values, e.g. a frozen dataclass (sb3_meta.GoalTask, DirectionTask...) or a tuple, "
+            f"not a {type(task).__name__}."
+        ) from error
+
+
 def get_task_vec_env(env: VecEnv) -> TaskVecEnv:
     """The :class:`TaskVecEnv` of ``env``: ``env`` itself, or the one below its wrappers (``VecNormalize(TaskVecEnv(...))``).
 
@@ -183,6 +194,8 @@ class TaskVecEnv(VecMonitor):
             tasks = [tasks] * len(target)
         if len(tasks) != len(target):
             raise ValueError(f"Got {len(tasks)} tasks for {len(target)} sub-environments: give one task per index.")
+        for task in tasks:
+            _check_hashable(task)
         for index, task in zip(target, tasks):
             self.venv.env_method("set_task", task, indices=index)
             self._tasks[index] = task
