@@ -88,8 +88,9 @@ def test_train_from_yaml_in_a_subprocess_then_evaluate(algo, tmp_path, capsys):
     progress = (run / "progress.csv").read_text()
     if algo != "mql":
         assert "meta/post_adaptation_return" in progress.splitlines()[0]
-    if algo == "meta_trpo":
-        assert "eval/return_3_steps" in progress  # the YAML's callback (MAML Table 4's protocol) was built and ran
+    if algo == "meta_trpo":  # one evaluator per run: --eval-freq replaced the YAML's MetaEvalCallback
+        assert "the zoo's meta-test replaces the hyperparameters' MetaEvalCallback" in result.stdout
+        assert "eval/return_3_steps" not in progress
 
     summary = tmp_path / "summary.json"
     code = main(["evaluate", str(run), "--n-tasks", "2", "--json", str(summary), "--seed", "3"])
@@ -398,3 +399,22 @@ def test_evaluate_with_the_papers_protocol_and_step_sizes(tmp_path, capsys):
     assert "batches of 400 timesteps" in capsys.readouterr().out
     numbers = json.loads(summary.read_text())
     assert numbers["protocol"] == "batch_timesteps" and numbers["step_sizes"] == pytest.approx([0.2, 0.05])
+
+
+def test_without_eval_freq_the_yamls_meta_eval_callback_is_the_one_evaluator(tmp_path):
+    """The YAML's MetaEvalCallback evaluates the run alone, logs each evaluation at its timestep, writes the zoo's files."""
+    command = zoo_train_command("meta_trpo", tmp_path)
+    at = command.index("--eval-freq")
+    del command[at : at + 2]
+    callback = "callback:[{'sb3_meta.MetaEvalCallback':{'n_tasks':2,'adapt_steps':[0,1,2],'eval_freq':1,'verbose':0}}]"
+    assert main([*command, "-params", *small_params("meta_trpo", keep_callback=True), callback]) == 0
+    run = tmp_path / "meta_trpo" / "sb3_meta-Navigation2D-v0_1"
+    evaluations = np.load(run / "evaluations.npz")
+    assert evaluations["returns"].shape[1:] == (3, 2) and (run / "best_model.zip").is_file()
+    import pandas as pd
+
+    progress = pd.read_csv(run / "progress.csv")
+    evaluated = progress.dropna(subset=["eval/return_2_steps"])
+    # at the timesteps it was made: before the first meta-iteration (0) and after the last one
+    assert list(evaluated["time/total_timesteps"]) == list(evaluations["timesteps"])
+    assert evaluations["timesteps"][0] == 0

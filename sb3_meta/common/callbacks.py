@@ -109,6 +109,8 @@ class MetaEvalCallback(BaseCallback):
         for k in result.adapt_steps:
             self.logger.record(f"eval/return_{k}_steps", result.mean_return(k))
             self.logger.record(f"eval/success_{k}_steps", result.success_rate(k))
+        self.logger.record("time/total_timesteps", self.num_timesteps, exclude="tensorboard")
+        self.logger.dump(self.num_timesteps)  # at the timestep it was made, as SB3's EvalCallback does
         if self.verbose >= 1:
             print(f"Meta-evaluation at {self.num_timesteps} timesteps:\n{result.table()}")
         final = result.mean_return(result.adapt_steps[-1])

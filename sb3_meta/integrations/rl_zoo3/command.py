@@ -56,9 +56,10 @@ def _zoo_running(argv: Sequence[str], ray_options: dict[str, Any] | None = None)
     """``rl_zoo3.train.train()`` reads ``sys.argv`` and builds ``rl_zoo3.train.ExperimentManager``: set both."""
     original_argv, original_manager = sys.argv, rl_zoo3.train.ExperimentManager
     sys.argv = ["python -m sb3_meta train", *argv]
-    manager: type = MetaExperimentManager
+    settings: dict[str, Any] = {"eval_freq_given": any(arg == "--eval-freq" or arg.startswith("--eval-freq=") for arg in argv)}
     if ray_options is not None:
-        manager = type("RayMetaExperimentManager", (MetaExperimentManager,), {"ray_options": ray_options})
+        settings["ray_options"] = ray_options
+    manager: type = type("MetaExperimentManager", (MetaExperimentManager,), settings)
     rl_zoo3.train.ExperimentManager = manager  # type: ignore[misc, assignment]
     try:
         yield

@@ -33,6 +33,7 @@ from stable_baselines3.common.logger import make_output_format
 from stable_baselines3.common.utils import configure_logger
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecFrameStack
 
+from sb3_meta.common.callbacks import MetaEvalCallback
 from sb3_meta.integrations.rl_zoo3.callbacks import MetaTrialEvalCallback, MetaZooEvalCallback, SaveVecNormalizeCallback
 from sb3_meta.integrations.rl_zoo3.checks import ZooUsageError, check_hyperparameters
 from sb3_meta.integrations.rl_zoo3.envs import make_zoo_meta_env, save_vec_normalize
@@ -74,6 +75,8 @@ class MetaExperimentManager(ExperimentManager):
 
     #: ``RayVecEnv`` arguments when ``train --vec-env ray`` was given (``None``: the zoo's ``--vec-env``)
     ray_options: dict[str, Any] | None = None
+    #: whether ``--eval-freq`` was on the command line (it then replaces a YAML ``MetaEvalCallback``)
+    eval_freq_given: bool = False
 
     @property
     def is_meta(self) -> bool:
@@ -163,6 +166,17 @@ class MetaExperimentManager(ExperimentManager):
         eval_freq, self.eval_freq = self.eval_freq, -1
         super().create_callbacks()  # progress bar and checkpoints, as the zoo makes them
         self.eval_freq = eval_freq
+        # One evaluator per run (two would write the same eval/ keys): an --eval-freq on the command line replaces
+        # the hyperparameters' MetaEvalCallback; without one, that callback is the run's evaluator.
+        yaml_evaluators = [callback for callback in self.callbacks if isinstance(callback, MetaEvalCallback)]
+        if yaml_evaluators and self.eval_freq_given:
+            self.callbacks = [callback for callback in self.callbacks if callback not in yaml_evaluators]
+            print(f"--eval-freq {self.eval_freq}: the zoo's meta-test replaces the hyperparameters' MetaEvalCallback.")
+        elif yaml_evaluators:
+            for callback in yaml_evaluators:  # its files where the zoo's evaluator would write them
+                callback.log_path = callback.log_path or self.save_path
+                callback.best_model_save_path = callback.best_model_save_path or self.save_path
+            self.eval_freq = -1
         if self.eval_freq > 0 and not self.optimize_hyperparameters:
             if self.verbose > 0:
                 print("Creating the meta-test environment (test split)")
