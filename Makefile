@@ -2,6 +2,8 @@
 PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
+# e.g. TORCH_INDEX=https://download.pytorch.org/whl/cpu for the CPU build of torch on an ordinary machine
+TORCH_INDEX ?=
 # One torch thread: on 2 cores the default of 2 threads makes SB3 training 5-60x slower.
 export OMP_NUM_THREADS ?= 1
 export MKL_NUM_THREADS ?= 1
@@ -14,7 +16,7 @@ $(VENV)/.installed: setup.cfg pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	# The CPU build of torch first: a bare `torch` requirement would pull a multi-GB CUDA build.
-	$(PY) -m pip install -q torch==2.13.0
+	$(PY) -m pip install -q torch==2.13.0 $(if $(TORCH_INDEX),--index-url $(TORCH_INDEX))
 	$(PY) -m pip install -q -e ".[all,tests]"
 	touch $@
 
@@ -23,7 +25,9 @@ demo: install
 
 # Ray binds the machine's interface address outside a private network namespace: its tests run in one
 # (loopback only), after removing a stale cluster file a killed run may have left.
-RAY_NETNS = unshare -n bash -c 'ip link set lo up; rm -f /tmp/ray/ray_current_cluster; $(PY) -m pytest -m "ray and not slow" -p no:xdist -q'
+RAY_NETNS = if unshare -n true 2>/dev/null; then \
+	  unshare -n bash -c 'ip link set lo up; rm -f /tmp/ray/ray_current_cluster; $(PY) -m pytest -m "ray and not slow" -p no:xdist -q'; \
+	else echo "Ray tests skipped: no private network namespace here (unshare -n needs root or user namespaces)"; fi
 
 test: install
 	$(PY) -m pytest -m "not slow and not ray" -n 2 -q
