@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from sb3_meta.common.io import atomic_write_text, save_figure
+from sb3_meta.common.plots import plot_adaptation, plot_navigation_trajectories
 
 __all__ = ["main"]
 
@@ -33,68 +34,6 @@ def _set_threads(n: int) -> None:
     import torch as th
 
     th.set_num_threads(n)
-
-
-def plot_navigation_trajectories(
-    model: Any,
-    tasks: Sequence[Any],
-    path: str,
-    adapt_steps: Sequence[int] = (1, 2),
-    episodes: int = 20,
-    env: Any = None,
-) -> str:
-    """Draw, for each goal, the deterministic path of the meta-policy and of the policies adapted to it.
-
-    :param model: a meta-trained MetaTRPO / MetaPPO model
-    :param tasks: the goals (one panel each)
-    :param path: the PNG to write
-    :param adapt_steps: draw the path after each of these numbers of inner steps
-    :param episodes: episodes per inner step
-    :param env: the Navigation2D task distribution to adapt on (default: the model's env)
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    from sb3_meta.envs.navigation import Navigation2D
-
-    def trajectory(policy: Any, task: Any) -> np.ndarray:
-        env = Navigation2D()
-        env.set_task(task)
-        obs, _ = env.reset()
-        points = [obs]
-        for _ in range(env.max_episode_steps):
-            action, _ = policy.predict(obs, deterministic=True)
-            obs, _, terminated, truncated, _ = env.step(action)
-            points.append(obs)
-            if terminated or truncated:
-                break
-        return np.array(points)
-
-    colors = ["tab:blue", "tab:green", "tab:purple", "tab:orange"]
-    figure, axes = plt.subplots(1, len(tasks), figsize=(3.2 * len(tasks), 3.4), squeeze=False)
-    for ax, task in zip(axes[0], tasks):
-        before = trajectory(model, task)
-        ax.plot(before[:, 0], before[:, 1], "-", color="tab:gray", label="before adaptation")
-        for i, n_steps in enumerate(adapt_steps):
-            after = trajectory(model.adapt(env, task=task, n_steps=n_steps, episodes=episodes), task)
-            label = f"after {n_steps} step{'s' if n_steps > 1 else ''}"
-            ax.plot(after[:, 0], after[:, 1], "-", color=colors[i % len(colors)], label=label)
-        ax.plot(*task.goal, "*", color="tab:red", markersize=14, label="goal")
-        ax.plot(0, 0, "o", color="black", markersize=4)
-        ax.set_xlim(-0.6, 0.6)
-        ax.set_ylim(-0.6, 0.6)
-        ax.set_aspect("equal")
-        ax.grid(alpha=0.3)
-    handles, labels = axes[0][0].get_legend_handles_labels()
-    figure.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8, frameon=False)
-    figure.suptitle(f"{type(model).__name__} on 2D navigation: deterministic paths to held-out goals")
-    figure.tight_layout(rect=(0, 0.07, 1, 1))
-    save_figure(figure, path, dpi=110)
-    plt.close(figure)
-    return path
 
 
 def demo(args: argparse.Namespace) -> int:
@@ -231,23 +170,6 @@ def _metaworld_benchmark(env_id: str) -> tuple[str, str | None] | None:
     return None
 
 
-def plot_adaptation(result: Any, path: str, title: str) -> str:
-    """Return and success rate (mean ± std over tasks) against the number of adaptation steps, side by side."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    figure, (left, right) = plt.subplots(1, 2, figsize=(9, 3.4))
-    result.plot(ax=left, metric="return")
-    result.plot(ax=right, metric="success")
-    figure.suptitle(title)
-    figure.tight_layout()
-    save_figure(figure, path, dpi=110)
-    plt.close(figure)
-    return path
-
-
 def _import_gym_packages(modules: list[str]) -> None:
     for module in dict.fromkeys(modules):
         try:
@@ -355,6 +277,8 @@ def plot(args: argparse.Namespace) -> int:
     import matplotlib.pyplot as plt
     import numpy as np
 
+    from sb3_meta.common.statistics import bootstrap_ci, interquartile_mean
+
     zoo = _zoo()
     if not 0.0 <= args.smooth < 1.0:
         raise UsageError(f"--smooth must be in [0, 1) (0: none, the thesis uses 0.8), got {args.smooth}.")
@@ -381,19 +305,28 @@ def plot(args: argparse.Namespace) -> int:
         groups.setdefault(label, []).append((x, y))
 
     figure, ax = plt.subplots(figsize=(6, 4))
-    print(f"{'runs':>4} | {'final (mean ± std)':>22} | group")
+    statistic = "IQM [95% CI]" if args.rliable else "mean ± std"
+    print(f"{'runs':>4} | {f'final ({statistic})':>22} | group")
     for label, curves in groups.items():
         start, stop = max(c[0][0] for c in curves), min(c[0][-1] for c in curves)
         grid = np.linspace(start, stop, 200) if stop > start else np.array([stop])
         values = np.stack([np.interp(grid, x, y) for x, y in curves])
-        mean, std = values.mean(axis=0), values.std(axis=0)
-        (line,) = ax.plot(grid, mean, label=f"{label} ({len(curves)} run{'s' if len(curves) > 1 else ''})")
-        ax.fill_between(grid, mean - std, mean + std, color=line.get_color(), alpha=0.2)
-        print(f"{len(curves):>4} | {f'{mean[-1]:.3f} ± {std[-1]:.3f}':>22} | {label}")
+        runs_label = f"{label} ({len(curves)} run{'s' if len(curves) > 1 else ''})"
+        if args.rliable:  # IQM across runs and its 95% bootstrap interval, as the zoo's --rliable reports
+            center = interquartile_mean(values, axis=0)
+            low, high = bootstrap_ci(values)
+            summary = f"{center[-1]:.3f} [{low[-1]:.3f}, {high[-1]:.3f}]"
+        else:
+            center, spread = values.mean(axis=0), values.std(axis=0)
+            low, high = center - spread, center + spread
+            summary = f"{center[-1]:.3f} ± {spread[-1]:.3f}"
+        (line,) = ax.plot(grid, center, label=runs_label)
+        ax.fill_between(grid, low, high, color=line.get_color(), alpha=0.2)
+        print(f"{len(curves):>4} | {summary:>22} | {label}")
     name = args.key if args.source == "progress" else f"eval {args.metric}"
     ax.set_xlabel(args.x if args.source == "progress" else "timesteps")
     ax.set_ylabel(name)
-    ax.set_title(f"{name} (mean ± std across runs{f', smoothing {args.smooth}' if args.smooth else ''})", fontsize=9)
+    ax.set_title(f"{name} ({statistic} across runs{f', smoothing {args.smooth}' if args.smooth else ''})", fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     figure.tight_layout()
@@ -494,6 +427,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--adapt-steps", type=non_negative_int, help="with --source eval: after this many steps (default: the most)"
     )
     plot_parser.add_argument("--smooth", type=float, default=0.0, help="exponential smoothing in [0, 1) (thesis: 0.8)")
+    plot_parser.add_argument(
+        "--rliable", action="store_true", help="IQM across runs with a 95%% bootstrap CI (rliable's), not mean ± std"
+    )
     plot_parser.add_argument("-o", "--output", default="learning_curves.png", help="plot path")
     plot_parser.set_defaults(func=plot)
     return parser

@@ -123,6 +123,9 @@ def test_plot_draws_mean_and_std_across_seeds(two_seeds, tmp_path, capsys):
     output_eval = tmp_path / "eval.png"
     args = ["plot", "-f", str(two_seeds), "--algo", "meta_trpo", "--env", NAVIGATION, "--source", "eval", "--metric", "return"]
     assert main([*args, "-o", str(output_eval)]) == 0 and output_eval.is_file()
+    output_iqm = tmp_path / "iqm.png"
+    assert main(["plot", str(two_seeds), "--rliable", "-o", str(output_iqm)]) == 0
+    assert "IQM [95% CI]" in capsys.readouterr().out and output_iqm.stat().st_size > 5_000
 
 
 def test_the_zoos_plot_scripts_read_our_runs(two_seeds):
