@@ -7,7 +7,7 @@
 # on ML10 (Table C.3.2, ANIL #1: outer LR 0.01, inner LR 0.01, 40 tasks x 20 episodes, 1 step) is the ML10 block.
 # The zoo reads n_timesteps, n_envs, normalize, env_kwargs, callback and passes the other keys to MetaPPO(...).
 # Sources: MAML = Finn et al. 2017; ProMP = Rothfuss et al. 2019 and its MuJoCo run script;
-# thesis = /work/shared/papers/thesis-maml-anil-metaworld.txt, App. C.3.
+# thesis = K. Saitas Zarkias, "Insights into Model-Agnostic Meta-Learning on Reinforcement Learning Tasks", master's thesis, KTH, App. C.3.
 
 sb3_meta/Navigation2D-v0:
   # MAML's navigation batch (20 tasks x 20 episodes, H = 100) with ProMP's outer step, 500 meta-iterations.

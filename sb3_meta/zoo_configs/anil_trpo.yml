@@ -9,7 +9,7 @@
 # the MAML-TRPO values used here, and which trained ANIL-TRPO on ML10 for 3000 meta-iterations as MAML-TRPO.
 # The zoo reads n_timesteps, n_envs, normalize, env_kwargs, callback and passes the other keys to MetaTRPO(...).
 # Sources: MAML = Finn et al. 2017, Sec. 5.2-5.3, App. A.2 (and its rllab scripts);
-# thesis = /work/shared/papers/thesis-maml-anil-metaworld.txt.
+# thesis = K. Saitas Zarkias, "Insights into Model-Agnostic Meta-Learning on Reinforcement Learning Tasks", master's thesis, KTH.
 
 sb3_meta/Navigation2D-v0:
   # MAML: 500 meta-iterations of 20 tasks x 20 episodes, H = 100 -> 500 x 20 x 20 x 100 x 2. Episodes that reach

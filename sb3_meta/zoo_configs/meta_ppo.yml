@@ -6,7 +6,7 @@
 # to MetaPPO(...). n_timesteps counts env steps before and after adaptation.
 # Sources: MAML = Finn et al. 2017 (task batch, inner step, network for navigation);
 # ProMP = Rothfuss et al. 2019 and its MuJoCo run script (outer step: Adam 1e-3, 5 PPO steps, clip 0.3, 2 x 64);
-# thesis = /work/shared/papers/thesis-maml-anil-metaworld.txt, App. C.3 (MAML-PPO on ML1 / ML10, which it found
+# thesis = K. Saitas Zarkias, "Insights into Model-Agnostic Meta-Learning on Reinforcement Learning Tasks", master's thesis, KTH, App. C.3 (MAML-PPO on ML1 / ML10, which it found
 # unstable). ProMP's inner-loop KL penalty has no MetaPPO counterpart; kl_coef (a KL penalty between the adapted
 # policies before and after the outer step) stays 0.
 

@@ -7,7 +7,7 @@
 # meta_batch_size x episodes_per_task episodes, then as many again after the inner step); training runs whole
 # meta-iterations. n_envs sub-envs share out the episodes of an iteration in rounds.
 # Sources: MAML = Finn et al. 2017, Sec. 5.2-5.3 and App. A.2 (and the rllab scripts it released);
-# thesis = /work/shared/papers/thesis-maml-anil-metaworld.txt (MAML/ANIL on MetaWorld, App. C.5).
+# thesis = K. Saitas Zarkias, "Insights into Model-Agnostic Meta-Learning on Reinforcement Learning Tasks", master's thesis, KTH (MAML/ANIL on MetaWorld, App. C.5).
 
 sb3_meta/Navigation2D-v0:
   # MAML: 500 meta-iterations of 20 tasks x 20 episodes, H = 100 -> 500 x 20 x 20 x 100 x 2. Episodes that reach

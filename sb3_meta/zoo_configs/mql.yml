@@ -5,9 +5,9 @@
 # Adaptation recycles the meta-training replay buffer, which SB3 does not save with the model: train with
 # --save-replay-buffer so that `python -m sb3_meta evaluate` can adapt (it loads replay_buffer.pkl from the run folder).
 # The zoo reads n_timesteps, n_envs, normalize, noise_type / noise_std (-> action_noise), env_kwargs and passes the
-# other keys to MQL(...). Keep normalize false: MQL re-tags sub-env tasks at episode ends, which it can only do on
-# DummyVecEnv / SubprocVecEnv sub-envs directly (VecNormalize in between delays each new task by one episode).
-# Sources: MQL = Fakoor et al. 2020 as summarised in /work/shared/papers/meta-q-learning-overview.txt and
+# other keys to MQL(...). MQL trains on TaskVecEnv(resample="episode"): a sub-env gets a fresh train task at each
+# episode end, also behind a VecNormalize.
+# Sources: MQL = Fakoor, Chaudhari, Soatto, Smola, "Meta-Q-Learning", ICLR 2020 (arXiv:1910.00125), and
 # sb3_meta.mql (its cheetah-vel setting: context window 20, GRU of 15 units, Adam 1e-3, policy delay 2, Gaussian
 # exploration 0.1); TD3-zoo = rl-baselines3-zoo's hyperparams/td3.yml MuJoCo block (HalfCheetah-v4 and co.), for
 # the TD3 settings the overview does not give; MQL-defaults = sb3_meta.mql.MQL's defaults for the adaptation phase.
