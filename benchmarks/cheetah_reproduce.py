@@ -60,6 +60,17 @@ ENVS = {
     },
 }
 ADAPT_STEPS, EVAL_SEED = (0, 1, 2), 2017
+#: the reading of each env's result (prose; the numbers above it are generated)
+READING = {
+    "cheetah_dir": (
+        "Reading: at 20M env steps (63 meta-iterations, about 13% of the 500 meta-iterations MAML's locomotion runs "
+        "could use) the return after one step is still rising steadily for both algorithms, while the pre-adaptation "
+        "return stays flat, as it should for a direction task whose meta-policy cannot know the direction. The gap to "
+        "170 / 293 / 363 reads as budget, not as a wrong inner loop: adaptation already gains about 90 over the "
+        "meta-policy and the curves have not bent. The next step is the same runs for the full budget, which needs "
+        "the Ray scale-out on a machine with more cores."
+    ),
+}
 
 
 def machine() -> str:
@@ -140,9 +151,12 @@ def report(args: argparse.Namespace) -> None:
         "pre- and post-adaptation), 2x100 ReLU, inner step 0.1, KL 0.01, HVPs on a quarter of the tasks. Meta-test: "
         "20 episodes per task before adaptation and after each step (step sizes 0.1, then 0.05).",
         "",
+        "Commands: `python benchmarks/cheetah_reproduce.py train --env cheetah_dir --algo <algo> --seed <k> --iterations 63` "
+        "(one torch thread, two runs at a time on the 2-vCPU machine), then `... evaluate` and `... report`.",
+        "",
         "| env | algorithm | seed | iterations | env steps | wall | after 0 steps | after 1 step | after 2 steps "
-        "| paper (1 step) | target |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| paper (1 step) | target | date |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]  # fmt: skip
     for env_name, spec in ENVS.items():
         results_dir = ROOT / "results" / env_name
@@ -168,7 +182,7 @@ def report(args: argparse.Namespace) -> None:
             budget = f"{run['iterations']} | {run['env_steps'] / 1e6:.1f}M | {run['train_time_s'] / 60:.0f} min"
             lines.append(
                 f"| {env_name} | {LABELS[run['algo']]} | {run['seed']} | {budget} | {' | '.join(cells)} "
-                f"| {paper:g} ({source}) | ≥ {spec['target']:g}: {met} |"
+                f"| {paper:g} ({source}) | ≥ {spec['target']:g}: {met} | {run['finished'][:10]} |"
             )
         ax.set_xlabel("env steps (millions)")
         ax.set_ylabel("mean return over the meta-batch")
@@ -177,7 +191,7 @@ def report(args: argparse.Namespace) -> None:
         ax.legend(fontsize=7)
         image = DOCS / "img" / f"{env_name}_curves.png"
         save_figure(fig, image)
-        lines += ["", f"![{env_name} curves](img/{image.name})", ""]
+        lines += ["", f"![{env_name} curves](img/{image.name})", "", READING.get(env_name, ""), ""]
     lines.append("<!-- cheetah:end -->")
     results_md = DOCS / "results.md"
     text = results_md.read_text()
