@@ -163,20 +163,27 @@ def report(args: argparse.Namespace) -> None:
         if not results_dir.is_dir():
             continue
         fig, ax = plt.subplots(figsize=(6, 3.6))
+        curves: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
+        finals: dict[str, list[float]] = {}
         for folder in sorted(results_dir.iterdir()):
             run_file, eval_file = folder / "run.json", folder / "eval.json"
             if not run_file.exists():
                 continue
             run = json.loads(run_file.read_text())
             progress = pd.read_csv(folder / "progress.csv")
-            steps = progress["time/total_timesteps"] / 1e6
-            ax.plot(steps, progress["meta/post_adaptation_return"], label=f"{folder.name}, after 1 step")
-            ax.plot(steps, progress["meta/pre_adaptation_return"], "--", alpha=0.6, label=f"{folder.name}, before")
+            curves.setdefault(run["algo"], []).append(
+                (
+                    progress["time/total_timesteps"].to_numpy() / 1e6,
+                    progress["meta/post_adaptation_return"].to_numpy(),
+                    progress["meta/pre_adaptation_return"].to_numpy(),
+                )
+            )
             if not eval_file.exists():
                 continue
             rows = {row["steps"]: row for row in json.loads(eval_file.read_text())["summary"]}
             paper, source = spec["paper"][run["algo"]]
             after = rows[1]["return_mean"]
+            finals.setdefault(run["algo"], []).append(after)
             cells = [f"{rows[k]['return_mean']:.1f} ± {rows[k]['return_std']:.1f}" for k in ADAPT_STEPS]
             met = "met" if after >= spec["target"] else "not met"
             budget = f"{run['iterations']} | {run['env_steps'] / 1e6:.1f}M | {run['train_time_s'] / 60:.0f} min"
@@ -184,11 +191,25 @@ def report(args: argparse.Namespace) -> None:
                 f"| {env_name} | {LABELS[run['algo']]} | {run['seed']} | {budget} | {' | '.join(cells)} "
                 f"| {paper:g} ({source}) | ≥ {spec['target']:g}: {met} | {run['finished'][:10]} |"
             )
+        for algo, values in finals.items():
+            if len(values) > 1:
+                lines.append(
+                    f"| {env_name} | {LABELS[algo]} | mean ± std over {len(values)} seeds | | | | "
+                    f"| {np.mean(values):.1f} ± {np.std(values):.1f} | | | | |"
+                )
+        for algo, runs in curves.items():  # mean ± std across seeds, on the steps all of them reached
+            grid = np.linspace(max(r[0][0] for r in runs), min(r[0][-1] for r in runs), 100)
+            for index, style, what in ((1, "-", "after 1 step"), (2, "--", "before")):
+                values = np.stack([np.interp(grid, r[0], r[index]) for r in runs])
+                mean, std = values.mean(axis=0), values.std(axis=0)
+                (line,) = ax.plot(grid, mean, style, label=f"{LABELS[algo]}, {what} ({len(runs)} seeds)")
+                ax.fill_between(grid, mean - std, mean + std, color=line.get_color(), alpha=0.15)
         ax.set_xlabel("env steps (millions)")
         ax.set_ylabel("mean return over the meta-batch")
-        ax.set_title(f"{env_name}: training curves")
+        ax.set_title(f"{env_name}: training curves (mean ± std over seeds)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
+        fig.tight_layout()
         image = DOCS / "img" / f"{env_name}_curves.png"
         save_figure(fig, image)
         lines += ["", f"![{env_name} curves](img/{image.name})", "", READING.get(env_name, ""), ""]
