@@ -220,10 +220,14 @@ def test_evaluate_adaptation_and_callback(tmp_path):
     again = evaluate_adaptation(model, n_tasks=3, adapt_steps=(0,), episodes_per_task=2, seed=0)
     assert again.tasks == result.tasks
     callback = MetaEvalCallback(n_tasks=2, adapt_steps=(0, 1), eval_freq=1, best_model_save_path=str(tmp_path), verbose=0)
-    model.learn(80, callback=callback)
+    from stable_baselines3.common.logger import configure
+
+    model.set_logger(configure(str(tmp_path / "logs"), ["csv"]))
+    model.learn(80, callback=callback, reset_num_timesteps=False)
     assert len(callback.results) >= 2
     assert (tmp_path / "best_model.zip").exists()
-    assert "eval/return_1_steps" in model.logger.name_to_value
+    header = (tmp_path / "logs" / "progress.csv").read_text().splitlines()[0]
+    assert "eval/return_1_steps" in header  # dumped at the timestep of the evaluation
 
 
 def test_bad_input():
