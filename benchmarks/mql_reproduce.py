@@ -1,23 +1,35 @@
-"""MQL and TD3-context on held-out tasks, beside a plain-TD3 lower bound and an oracle-TD3 upper bound, on a CPU budget.
+"""MQL and TD3-context on held-out tasks, beside a plain-TD3 lower bound and an oracle-TD3 upper bound.
 
-For each preset, three models are trained with the same budget, seed and settings:
+Three models are trained per (env, seed) with the same budget, seed and settings:
 
-- ``context``: MQL's meta-training (TD3 with the GRU context). It is evaluated twice: as **TD3-context**
-  (no adaptation: a first and a second episode with the meta-trained policy) and as **MQL** (the second
-  episode after the propensity-weighted adaptation on the first);
+- ``context``: MQL's meta-training (TD3 with the GRU context). It is evaluated twice: as **TD3-context** (the
+  meta-trained policy, no adaptation) and as **MQL** (a second episode after the propensity-weighted adaptation
+  on the first);
 - ``td3``: the same multi-task TD3 without context (lower bound: it cannot tell the tasks apart);
 - ``oracle``: TD3 without context on observations extended by the true task parameter (upper bound).
 
-The normalised score is ``(R − R_TD3) / (R_oracle − R_TD3)``. Settings follow MQL's cheetah-vel setting
-(H=20, GRU 15, lr 1e-3, policy delay 2, Gaussian exploration 0.1) on much smaller networks and budgets.
+The normalised score is ``(R − R_TD3) / (R_oracle − R_TD3)`` (Fakoor et al. 2020). Settings follow MQL's
+setting (H=20, GRU 15, lr 1e-3, policy delay 2, Gaussian exploration 0.1) on smaller networks (2x128).
+Every ``--eval-freq`` steps the model is evaluated on held-out tasks (one episode each, deterministic); the
+context model is adapted on each of them, and its ESS and λ are recorded.
 
-    python benchmarks/mql_reproduce.py --env cheetah_vel cheetah_dir navigation --timesteps 8000 --markdown
+    python benchmarks/mql_reproduce.py train --env cheetah_dir --variant td3 --seed 0 --timesteps 200000
+    python benchmarks/mql_reproduce.py train --env cheetah_dir --variant oracle --seed 0 --timesteps 200000
+    python benchmarks/mql_reproduce.py train --env cheetah_dir --variant context --seed 0 --timesteps 200000
+    python benchmarks/mql_reproduce.py report      # table + curves into docs/results.md and docs/img
+
+Files: ``benchmarks/results/mql_<env>/<variant>_seed<k>/`` (``run.json``, ``evaluations.json``, ``progress.csv``)
+and the model ``benchmarks/models/mql_<env>/<variant>_seed<k>.zip``.
 """
 
 from __future__ import annotations
 
 import argparse
+import datetime
 import json
+import os
+import pathlib
+import platform
 import time
 from typing import Any
 
@@ -25,31 +37,37 @@ import gymnasium as gym
 import numpy as np
 import torch as th
 from gymnasium import spaces
+from report import replace_section  # benchmarks/report.py
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import configure
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from sb3_meta.common.evaluation import evaluate_adaptation
+from sb3_meta.common.io import atomic_write_text, save_figure
+from sb3_meta.common.meta_learner import run_meta_test
 from sb3_meta.common.tasks import DirectionTask, GoalTask, VelocityTask
 from sb3_meta.envs.registration import register_envs
 from sb3_meta.mql import MQL
 from sb3_meta.vec_env import TaskVecEnv
 
+ROOT = pathlib.Path(__file__).resolve().parent
+DOCS = ROOT.parent / "docs"
+VARIANTS = ("td3", "oracle", "context")
 PRESETS: dict[str, dict[str, Any]] = {
     "cheetah_vel": {
         "id": "sb3_meta/HalfCheetahVel-v0",
         "env_kwargs": {"n_train_tasks": 100, "n_test_tasks": 30},
-        "test_tasks": 5,
+        "test_tasks": 6,
         "history_length": 20,
         "context_size": 15,
-        "learning_rate": 1e-3,
     },
-    "cheetah_dir": {
+    "cheetah_dir": {  # both directions, each twice
         "id": "sb3_meta/HalfCheetahDir-v0",
         "env_kwargs": {},
         "test_tasks": 2,
+        "repeats": 2,
         "history_length": 20,
         "context_size": 15,
-        "learning_rate": 1e-3,
     },
     "navigation": {
         "id": "sb3_meta/Navigation2D-v0",
@@ -57,9 +75,10 @@ PRESETS: dict[str, dict[str, Any]] = {
         "test_tasks": 10,
         "history_length": 10,
         "context_size": 10,
-        "learning_rate": 1e-3,
     },
 }
+LABELS = {"td3": "TD3 (no context)", "oracle": "oracle TD3", "TD3-context": "TD3-context", "MQL": "MQL"}
+EVAL_SEED = 2020
 
 
 def task_features(task: Any) -> np.ndarray:
@@ -103,108 +122,248 @@ class TaskObservation(gym.Wrapper):
         return self._extend(obs), reward, terminated, truncated, info
 
 
-def make_env(preset: dict[str, Any], seed: int, split: str, oracle: bool) -> TaskVecEnv:
+def make_env(preset: dict[str, Any], seed: int, split: str, oracle: bool, n_envs: int = 1) -> TaskVecEnv:
     register_envs()
-    kwargs = dict(preset["env_kwargs"])
 
     def factory() -> gym.Env:
-        env = gym.make(preset["id"], **kwargs)
+        env = gym.make(preset["id"], **preset["env_kwargs"])
         return TaskObservation(env) if oracle else env
 
-    venv = DummyVecEnv([factory])
+    venv = DummyVecEnv([factory] * n_envs)
     venv.seed(seed)
     env = TaskVecEnv(venv, split=split, seed=seed)
-    env.set_tasks(env.sample_tasks(1))
+    env.set_tasks(env.sample_tasks(n_envs))
     env.reset()
     return env
 
 
-def run(name: str, variant: str, args: argparse.Namespace, seed: int) -> dict[str, Any]:
-    preset = PRESETS[name]
-    oracle = variant == "oracle"
-    env = make_env(preset, seed, "train", oracle)
+def held_out_tasks(env: TaskVecEnv, preset: dict[str, Any]) -> list[Any]:
+    """The held-out tasks, the same for every variant and evaluation (distinct, each ``repeats`` times)."""
+    tasks = env.sample_tasks(preset["test_tasks"], "test", seed=EVAL_SEED, replace=False)
+    return tasks * preset.get("repeats", 1)
+
+
+def evaluate(model: MQL, env: TaskVecEnv, tasks: list[Any], variant: str) -> dict[str, Any]:
+    """Returns on the held-out tasks; for the context model also after MQL's adaptation, with ESS and λ."""
+    adapt = variant == "context"
+    model.adaptation = adapt
+    run = run_meta_test(model, env, tasks, n_steps=int(adapt), episodes=1, deterministic=True)
+    model.adaptation = False
+    returns = [[float(np.mean([e.raw_return or e.rewards.sum() for e in task])) for task in r] for r in run.rounds]
+    record: dict[str, Any] = {"TD3-context" if adapt else variant: returns[0]}
+    if adapt:
+        record["MQL"] = returns[1]
+        infos = [m.adaptation_info for m in run.policies[1].models]  # type: ignore[attr-defined]
+        record["ess"] = [info["ess"] for info in infos]
+        record["lambda"] = [info["proximal_coef"] for info in infos]
+    return record
+
+
+class HeldOutEvaluation(BaseCallback):
+    """Evaluates on held-out tasks every ``eval_freq`` env steps and at the end; logs ``eval/<series>``."""
+
+    def __init__(self, env: TaskVecEnv, tasks: list[Any], variant: str, eval_freq: int, path: pathlib.Path) -> None:
+        super().__init__()
+        self.env, self.tasks, self.variant, self.eval_freq, self.path = env, tasks, variant, eval_freq, path
+        self.evaluations: list[dict[str, Any]] = []
+        self.eval_time = 0.0
+
+    def _evaluate(self) -> None:
+        start = time.perf_counter()
+        record = {"timesteps": int(self.num_timesteps), **evaluate(self.model, self.env, self.tasks, self.variant)}  # type: ignore[arg-type]
+        self.eval_time += time.perf_counter() - start
+        self.evaluations.append(record)
+        for key, values in record.items():
+            if key != "timesteps":
+                self.logger.record(f"eval/{key}", float(np.mean(values)))
+        self.logger.dump(self.num_timesteps)
+        atomic_write_text(self.path, json.dumps(self.evaluations, indent=1))
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps % self.eval_freq == 0:
+            self._evaluate()
+        return True
+
+    def _on_training_end(self) -> None:
+        if not self.evaluations or self.evaluations[-1]["timesteps"] != self.num_timesteps:
+            self._evaluate()
+
+
+def machine() -> str:
+    return f"{platform.machine()}, {os.cpu_count()} cores, {platform.python_implementation()} {platform.python_version()}"
+
+
+def train(args: argparse.Namespace) -> None:
+    preset = PRESETS[args.env]
+    name = f"{args.variant}_seed{args.seed}"
+    folder, models = ROOT / "results" / f"mql_{args.env}" / name, ROOT / "models" / f"mql_{args.env}"
+    folder.mkdir(parents=True, exist_ok=True)
+    models.mkdir(parents=True, exist_ok=True)
+    oracle = args.variant == "oracle"
+    env = make_env(preset, args.seed, "train", oracle)
     n_actions = env.action_space.shape[0]
+    settings = {
+        "learning_rate": 1e-3,
+        "learning_starts": args.learning_starts,
+        "batch_size": args.batch_size,
+        "history_length": preset["history_length"],
+        "context_size": preset["context_size"],
+        "use_context": args.variant == "context",
+        "adaptation_new_steps": args.adaptation_steps,
+        "adaptation_meta_steps": args.adaptation_steps,
+        "policy_kwargs": {"net_arch": args.net_arch},
+    }
     model = MQL(
         "MlpPolicy",
         env,
-        learning_rate=preset["learning_rate"],
-        learning_starts=args.learning_starts,
-        batch_size=args.batch_size,
         action_noise=NormalActionNoise(np.zeros(n_actions), 0.1 * np.ones(n_actions)),
-        history_length=preset["history_length"],
-        context_size=preset["context_size"],
-        use_context=variant == "context",
         adaptation=False,
-        adaptation_new_steps=args.adaptation_steps,
-        adaptation_meta_steps=args.adaptation_steps,
-        policy_kwargs={"net_arch": args.net_arch},
-        seed=seed,
+        seed=args.seed,
         device="cpu",
+        **settings,
     )
+    model.set_logger(configure(str(folder), ["csv"]))
+    test_env = make_env(preset, EVAL_SEED, "test", oracle, n_envs=preset["test_tasks"] * preset.get("repeats", 1))
+    tasks = held_out_tasks(test_env, preset)
+    evaluation = HeldOutEvaluation(test_env, tasks, args.variant, args.eval_freq, folder / "evaluations.json")
+    command = (
+        f"python benchmarks/mql_reproduce.py train --env {args.env} --variant {args.variant} --seed {args.seed} "
+        f"--timesteps {args.timesteps}"
+    )
+    record: dict[str, Any] = {
+        "benchmark": f"mql_{args.env}",
+        "variant": args.variant,
+        "seed": args.seed,
+        "timesteps": args.timesteps,
+        "settings": settings,
+        "exploration_noise": 0.1,
+        "test_tasks": [str(task) for task in evaluation.tasks],
+        "command": command,
+        "machine": machine(),
+        "torch_threads": th.get_num_threads(),
+        "started": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "status": "running",
+    }
+    atomic_write_text(folder / "run.json", json.dumps(record, indent=2))
     start = time.perf_counter()
-    model.learn(args.timesteps)
-    train_time = time.perf_counter() - start
-    test_env = make_env(preset, seed + 1000, "test", oracle)
-    rows = {}
-    evaluations = [("TD3-context", False), ("MQL", True)] if variant == "context" else [(variant, False)]
-    for label, adaptation in evaluations:
-        model.adaptation = adaptation
-        start = time.perf_counter()
-        result = evaluate_adaptation(model, test_env, "test", preset["test_tasks"], (0, 1), 1, seed=0)
-        rows[label] = {
-            "return_0": result.mean_return(0),
-            "return_1": result.mean_return(1),
-            "eval_s": time.perf_counter() - start,
-        }
-        if adaptation:
-            adapted = model.adapt(test_env, test_env.sample_tasks(1, "test", seed=0)[0])
-            rows[label].update({k: adapted.adaptation_info[k] for k in ("ess", "proximal_coef", "beta_mean")})
-    return {"env": name, "variant": variant, "seed": seed, "train_s": train_time, "rows": rows}
+    model.learn(args.timesteps, callback=evaluation, progress_bar=args.progress_bar)
+    wall = time.perf_counter() - start
+    model.save(models / f"{name}.zip")
+    record.update(
+        status="done",
+        finished=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        wall_time_s=wall,
+        eval_time_s=evaluation.eval_time,
+        env_steps=model.num_timesteps,
+        model=str((models / f"{name}.zip").relative_to(ROOT.parent)),
+    )
+    atomic_write_text(folder / "run.json", json.dumps(record, indent=2))
+    print(f"mql_{args.env}/{name}: {model.num_timesteps} steps in {wall / 60:.1f} min; last: {evaluation.evaluations[-1]}")
+
+
+def _runs(env_name: str) -> dict[tuple[str, int], tuple[dict[str, Any], list[dict[str, Any]]]]:
+    runs = {}
+    for folder in sorted((ROOT / "results" / f"mql_{env_name}").glob("*_seed*")):
+        run, evaluations = folder / "run.json", folder / "evaluations.json"
+        if run.exists() and evaluations.exists() and json.loads(run.read_text())["status"] == "done":
+            record = json.loads(run.read_text())
+            runs[(record["variant"], record["seed"])] = (record, json.loads(evaluations.read_text()))
+    return runs
+
+
+def report(args: argparse.Namespace) -> None:
+    import matplotlib.pyplot as plt
+
+    lines = [
+        "## MQL on HalfCheetahDir / HalfCheetahVel: TD3, oracle TD3, TD3-context, MQL (issue #13)",
+        "",
+        "Generated by `python benchmarks/mql_reproduce.py report` from `benchmarks/results/mql_*/` (do not edit by "
+        "hand). Each variant is its own run with the same budget, seed and settings: 1 sub-env, one gradient step per "
+        "env step, batch 128, 2x128 ReLU, lr 1e-3, Gaussian exploration 0.1, policy delay 2; context: H=20, GRU 15. "
+        "Adaptation: 100 TD3 steps on the new episode, then 100 β-weighted proximal steps on 5 x 128 meta-train "
+        "transitions (β clipped at 1, λ = 1 − ESS). Evaluation: one deterministic episode per held-out task; the final "
+        "row is the last evaluation. Score = (R − R_TD3) / (R_oracle − R_TD3), anchors from the same seed.",
+        "",
+        "| env | seed | env steps | wall (td3 / oracle / context) | TD3 | oracle TD3 | TD3-context | MQL "
+        "| score TD3-context | score MQL | ESS / λ | target (MQL score) | date |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]  # fmt: skip
+    for env_name in PRESETS:
+        runs = _runs(env_name)
+        seeds = sorted({seed for variant, seed in runs if all((v, seed) in runs for v in VARIANTS)})
+        if not seeds:
+            continue
+        fig, (ax, ax_ess) = plt.subplots(1, 2, figsize=(10, 3.6))
+        for seed in seeds:
+            final = {key: np.mean(values) for v in VARIANTS for key, values in runs[(v, seed)][1][-1].items()
+                     if key != "timesteps"}  # fmt: skip
+            low, high = final["td3"], final["oracle"]
+
+            def score(value: float, low: float = low, high: float = high) -> str:
+                return f"{(value - low) / (high - low):.2f}" if high > low else "n/a (oracle ≤ TD3)"
+
+            walls = " / ".join(f"{runs[(v, seed)][0]['wall_time_s'] / 60:.0f}" for v in VARIANTS) + " min"
+            context_run = runs[("context", seed)][0]
+            met = "n/a" if high <= low else ("met" if (final["MQL"] - low) / (high - low) >= 0.5 else "not met")
+            lines.append(
+                f"| {env_name} | {seed} | {context_run['env_steps']:,} | {walls} | {low:.1f} | {high:.1f} "
+                f"| {final['TD3-context']:.1f} | {final['MQL']:.1f} | {score(final['TD3-context'])} "
+                f"| {score(final['MQL'])} | {final['ess']:.2f} / {final['lambda']:.2f} | ≥ 0.5: {met} "
+                f"| {context_run['finished'][:10]} |"
+            )
+            for variant in VARIANTS:
+                evaluations = runs[(variant, seed)][1]
+                steps = np.array([e["timesteps"] for e in evaluations]) / 1e3
+                for key in [k for k in evaluations[0] if k in LABELS]:
+                    values = np.array([e[key] for e in evaluations])
+                    (line,) = ax.plot(steps, values.mean(axis=1), "o-", ms=3, label=f"{LABELS[key]} (seed {seed})")
+                    ax.fill_between(steps, values.min(axis=1), values.max(axis=1), color=line.get_color(), alpha=0.12)
+                if variant == "context":
+                    for key, style in (("ess", "o-"), ("lambda", "s--")):
+                        values = np.array([e[key] for e in evaluations])
+                        (line,) = ax_ess.plot(steps, values.mean(axis=1), style, ms=3, label=f"{key} (seed {seed})")
+                        ax_ess.fill_between(steps, values.min(axis=1), values.max(axis=1), color=line.get_color(),
+                                            alpha=0.12)  # fmt: skip
+        ax.set(xlabel="env steps (thousands)", ylabel="return on held-out tasks",
+               title=f"{env_name}: mean and range over held-out tasks")  # fmt: skip
+        ax_ess.set(xlabel="env steps (thousands)", ylabel="value", ylim=(0, 1.05),
+                   title="MQL adaptation: ESS and λ = 1 − ESS")  # fmt: skip
+        for axis in (ax, ax_ess):
+            axis.grid(alpha=0.3)
+            axis.legend(fontsize=7)
+        fig.tight_layout()
+        image = DOCS / "img" / f"mql_{env_name}.png"
+        save_figure(fig, image)
+        lines += ["", f"![MQL on {env_name}](img/{image.name})", ""]
+        machine_line = {runs[key][0]["machine"] for key in runs}
+        lines.append(f"Machine: {', '.join(sorted(machine_line))}; one torch thread per run, two runs at a time.")
+        lines.append("")
+    results_md = DOCS / "results.md"
+    section = "\n".join(lines).rstrip()
+    atomic_write_text(results_md, replace_section(results_md.read_text(), section, "mql", append=True))
+    print(section)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--env", nargs="+", default=["cheetah_vel", "cheetah_dir"], choices=list(PRESETS))
-    parser.add_argument("--timesteps", type=int, default=8000)
-    parser.add_argument("--learning-starts", type=int, default=1000)
-    parser.add_argument("--batch-size", type=int, default=128)
-    parser.add_argument("--net-arch", type=int, nargs="+", default=[128, 128])
-    parser.add_argument("--adaptation-steps", type=int, default=100)
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--num-threads", type=int, default=1)
-    parser.add_argument("--json", default=None, help="write the raw results here")
-    parser.add_argument("--markdown", action="store_true")
+    commands = parser.add_subparsers(dest="command", required=True)
+    train_parser = commands.add_parser("train")
+    train_parser.add_argument("--env", choices=list(PRESETS), default="cheetah_dir")
+    train_parser.add_argument("--variant", choices=VARIANTS, required=True)
+    train_parser.add_argument("--seed", type=int, default=0)
+    train_parser.add_argument("--timesteps", type=int, default=200_000)
+    train_parser.add_argument("--eval-freq", type=int, default=40_000)
+    train_parser.add_argument("--learning-starts", type=int, default=1000)
+    train_parser.add_argument("--batch-size", type=int, default=128)
+    train_parser.add_argument("--net-arch", type=int, nargs="+", default=[128, 128])
+    train_parser.add_argument("--adaptation-steps", type=int, default=100)
+    train_parser.add_argument("--progress-bar", action="store_true")
+    train_parser.set_defaults(func=train)
+    commands.add_parser("report").set_defaults(func=report)
     args = parser.parse_args()
     th.set_num_threads(args.num_threads)
-    results = []
-    for name in args.env:
-        for seed in args.seeds:
-            for variant in ("td3", "oracle", "context"):
-                results.append(run(name, variant, args, seed))
-                print(json.dumps(results[-1]), flush=True)
-    if args.json:
-        with open(args.json, "w") as file:
-            json.dump(results, file, indent=1)
-    if args.markdown:
-        print(
-            "| env | seed | TD3 (no context) | oracle TD3 | TD3-context ep 1 / ep 2 | MQL after adaptation | "
-            "score TD3-context | score MQL | ESS / λ |"
-        )
-        print("|" + " --- |" * 9)
-        for name in args.env:
-            for seed in args.seeds:
-                by_variant = {r["variant"]: r["rows"] for r in results if r["env"] == name and r["seed"] == seed}
-                low, high = by_variant["td3"]["td3"]["return_0"], by_variant["oracle"]["oracle"]["return_0"]
-                ctx, mql = by_variant["context"]["TD3-context"], by_variant["context"]["MQL"]
-
-                def score(value: float, low: float = low, high: float = high) -> str:
-                    return f"{(value - low) / (high - low):.2f}" if high > low else "n/a (oracle <= TD3)"
-
-                print(
-                    f"| {name} | {seed} | {low:.1f} | {high:.1f} | {ctx['return_0']:.1f} / {ctx['return_1']:.1f} | "
-                    f"{mql['return_1']:.1f} | {score(ctx['return_1'])} | {score(mql['return_1'])} | "
-                    f"{mql['ess']:.2f} / {mql['proximal_coef']:.2f} |"
-                )
+    args.func(args)
 
 
 if __name__ == "__main__":

@@ -38,7 +38,6 @@ PROTOCOLS = {
     "episodes": "episodes",
     "paper_selected_step_sizes": "paper, step sizes selected on train goals",
 }
-BEGIN, END = "<!-- navigation-table4:begin -->", "<!-- navigation-table4:end -->"
 
 
 def load_runs() -> list[dict[str, Any]]:
@@ -274,11 +273,15 @@ def navigation_section(runs: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def replace_section(text: str, section: str) -> str:
-    block = f"{BEGIN}\n{section}\n{END}"
-    if BEGIN in text and END in text:
-        return re.sub(re.escape(BEGIN) + ".*?" + re.escape(END), lambda _: block, text, flags=re.S)
-    raise ValueError(f"docs/results.md has no {BEGIN} ... {END} markers to replace.")
+def replace_section(text: str, section: str, name: str = "navigation-table4", append: bool = False) -> str:
+    """Replace the block between ``<!-- name:begin -->`` and ``<!-- name:end -->`` by ``section`` (or append it)."""
+    begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
+    block = f"{begin}\n{section}\n{end}"
+    if begin in text and end in text:
+        return re.sub(re.escape(begin) + ".*?" + re.escape(end), lambda _: block, text, flags=re.S)
+    if append:
+        return text.rstrip() + "\n\n" + block + "\n"
+    raise ValueError(f"docs/results.md has no {begin} ... {end} markers to replace.")
 
 
 def main() -> None:
