@@ -46,6 +46,16 @@ def test_atomic_open_keeps_the_old_file_on_error_and_leaves_no_temporary(tmp_pat
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file.txt"]
 
 
+def test_atomic_writes_get_the_permissions_open_would_give(tmp_path):
+    import os
+    import stat
+
+    plain = tmp_path / "plain.txt"
+    plain.write_text("x")
+    atomic_write_text(tmp_path / "atomic.txt", "x")  # not mkstemp's owner-only 0600
+    assert stat.S_IMODE(os.stat(tmp_path / "atomic.txt").st_mode) == stat.S_IMODE(os.stat(plain).st_mode)
+
+
 def test_no_temporary_files_after_saves(tmp_path):
     MetaTRPO("MlpPolicy", navigation(), **MAML_KWARGS).save(tmp_path / "maml")
     mql = MQL("MlpPolicy", navigation(2), **MQL_KWARGS)

@@ -20,6 +20,15 @@ __all__ = ["atomic_open", "atomic_write_bytes", "atomic_write_text", "save_figur
 PathLike = str | os.PathLike[str]
 
 
+def _new_file_mode() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+_NEW_FILE_MODE = _new_file_mode()
+
+
 @contextlib.contextmanager
 def atomic_open(path: PathLike, mode: str = "wb", encoding: str | None = None) -> Iterator[IO[Any]]:
     """Open a temporary file that replaces ``path`` when the ``with`` block ends without an exception.
@@ -40,6 +49,7 @@ def atomic_open(path: PathLike, mode: str = "wb", encoding: str | None = None) -
             yield file
             file.flush()
             os.fsync(file.fileno())
+        os.chmod(temporary, _NEW_FILE_MODE)  # mkstemp's 0600 -> what open() would give (0644 under umask 022)
         os.replace(temporary, target)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
