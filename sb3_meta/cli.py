@@ -7,7 +7,8 @@
   reads ``sb3_meta/zoo_configs/meta_trpo.yml``; every zoo flag works (``python -m sb3_meta train -h`` lists them).
 * ``evaluate`` runs the meta-test protocol on a run folder ``train`` wrote, prints the before/after table
   and plots it (``--metaworld`` adds MetaWorld's own evaluation for ML benchmarks).
-* ``plot`` draws learning curves of run folders, mean ± std across seeds, with optional smoothing.
+* ``plot`` draws learning curves of run folders, mean ± std across seeds (or rliable's IQM with ``--rliable``).
+* ``record-video`` / ``enjoy`` render a run's meta-policy and adapted policies on a held-out task (:mod:`sb3_meta.watch`).
 
 Bad input (unknown algorithm or env id, a key the algorithm does not accept, a missing run folder...)
 gets one ``error:`` line on stderr and exit status 2.
@@ -26,6 +27,7 @@ from typing import Any
 
 from sb3_meta.common.io import atomic_write_text, save_figure
 from sb3_meta.common.plots import plot_adaptation, plot_navigation_trajectories
+from sb3_meta.watch import WatchUsageError, add_watch_commands
 
 __all__ = ["main"]
 
@@ -178,21 +180,32 @@ def _import_gym_packages(modules: list[str]) -> None:
             raise UsageError(f"--gym-packages: cannot import {module!r} ({error}).") from error
 
 
+def run_folder_of(args: argparse.Namespace) -> Any:
+    """The :class:`~sb3_meta.integrations.rl_zoo3.ZooRun` that ``args`` name: a folder, or ``--algo --env -f --exp-id``.
+
+    ``--gym-packages`` are imported first (they register the run's env), then those the run was trained with.
+    """
+    zoo = _zoo()
+    if args.folder is None:
+        if not (args.algo and args.env):
+            raise UsageError(f"{args.command} needs a run folder, or --algo and --env (with -f LOG_FOLDER, --exp-id).")
+        folder = zoo.run_folder(args.log_folder, args.algo, args.env, args.exp_id)
+    else:
+        folder = Path(args.folder)
+    _import_gym_packages(args.gym_packages)
+    run = zoo.load_zoo_run(folder)
+    _import_gym_packages(list(run.args.get("gym_packages") or []))
+    return run
+
+
 def evaluate(args: argparse.Namespace) -> int:
     """Meta-test a trained model folder: return and success before adaptation and after each step, on held-out tasks."""
     _set_threads(args.num_threads)
     from sb3_meta.common.evaluation import evaluate_adaptation
 
     zoo = _zoo()
-    if args.folder is None:
-        if not (args.algo and args.env):
-            raise UsageError("evaluate needs a run folder, or --algo and --env (with -f LOG_FOLDER, --exp-id).")
-        folder = zoo.run_folder(args.log_folder, args.algo, args.env, args.exp_id)
-    else:
-        folder = Path(args.folder)
-    _import_gym_packages(args.gym_packages)  # modules that register the run's env, before the run folder is read
-    run = zoo.load_zoo_run(folder)
-    _import_gym_packages(list(run.args.get("gym_packages") or []))  # and those the run was trained with
+    run = run_folder_of(args)
+    folder = run.folder
     if not zoo.is_meta_algorithm(run.algo):
         raise UsageError(
             f"{folder} holds a {run.algo} run: evaluate meta-tests sb3_meta's algorithms "
@@ -336,6 +349,22 @@ def plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def add_run_arguments(parser: argparse.ArgumentParser) -> None:
+    """The arguments that name a run folder (:func:`run_folder_of` reads them) and the modules its env needs."""
+    parser.add_argument("folder", nargs="?", help="the run folder, e.g. logs/meta_trpo/sb3_meta-Navigation2D-v0_1")
+    parser.add_argument("--algo", help="with --env: find the run in -f LOG_FOLDER instead")
+    parser.add_argument("--env", help="env id of the run")
+    parser.add_argument("-f", "--log-folder", default="logs", help="log folder (default: logs)")
+    parser.add_argument("--exp-id", type=non_negative_int, default=0, help="run id (default 0: the latest)")
+    parser.add_argument("--load-best", action="store_true", help="best_model.zip instead of the final model")
+    parser.add_argument(
+        "--gym-packages",
+        nargs="+",
+        default=[],
+        help="modules to import first, which register the env (as the zoo's flag; the run's own are imported too)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m sb3_meta", description="sb3_meta: meta-RL for Stable-Baselines3.")
     commands = parser.add_subparsers(dest="command", required=True)
@@ -363,12 +392,7 @@ def build_parser() -> argparse.ArgumentParser:
     train_parser.set_defaults(func=train)
 
     evaluate_parser = commands.add_parser("evaluate", help="meta-test a model folder written by `train`")
-    evaluate_parser.add_argument("folder", nargs="?", help="the run folder, e.g. logs/meta_trpo/sb3_meta-Navigation2D-v0_1")
-    evaluate_parser.add_argument("--algo", help="with --env: find the run in -f LOG_FOLDER instead")
-    evaluate_parser.add_argument("--env", help="env id of the run")
-    evaluate_parser.add_argument("-f", "--log-folder", default="logs", help="log folder (default: logs)")
-    evaluate_parser.add_argument("--exp-id", type=non_negative_int, default=0, help="run id (default 0: the latest)")
-    evaluate_parser.add_argument("--load-best", action="store_true", help="best_model.zip instead of the final model")
+    add_run_arguments(evaluate_parser)
     evaluate_parser.add_argument(
         "--load-checkpoint", type=non_negative_int, help="rl_model_<N>_steps.zip instead of the final model"
     )
@@ -392,12 +416,6 @@ def build_parser() -> argparse.ArgumentParser:
         help="test-time step sizes, one per step, the last repeating (default: the model's, MAML's alpha then alpha/2)",
     )
     evaluate_parser.add_argument("--n-envs", type=positive_int, help="sub-envs (default: as in training)")
-    evaluate_parser.add_argument(
-        "--gym-packages",
-        nargs="+",
-        default=[],
-        help="modules to import first, which register the env (as the zoo's flag; the run's own are imported too)",
-    )
     evaluate_parser.add_argument("--seed", type=int, default=0, help="seeds the task draw and the env")
     evaluate_parser.add_argument("--plot", help="plot path (default: <folder>/adaptation.png; '' for none)")
     evaluate_parser.add_argument("--json", help="also write the numbers to this JSON file")
@@ -432,6 +450,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     plot_parser.add_argument("-o", "--output", default="learning_curves.png", help="plot path")
     plot_parser.set_defaults(func=plot)
+    add_watch_commands(commands, add_run_arguments, positive_int, non_negative_int)
     return parser
 
 
@@ -448,7 +467,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args))
     except ValueError as error:
         zoo = sys.modules.get("sb3_meta.integrations.rl_zoo3")  # its ZooUsageError can only come once it is imported
-        if not isinstance(error, UsageError) and not (zoo is not None and isinstance(error, zoo.ZooUsageError)):
+        ours = isinstance(error, (UsageError, WatchUsageError))
+        if not ours and not (zoo is not None and isinstance(error, zoo.ZooUsageError)):
             raise
         print(f"error: {error}", file=sys.stderr)
         return 2

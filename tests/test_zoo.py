@@ -421,3 +421,25 @@ def test_without_eval_freq_the_yamls_meta_eval_callback_is_the_one_evaluator(tmp
     # at the timesteps it was made: before the first meta-iteration (0) and after the last one
     assert list(evaluated["time/total_timesteps"]) == list(evaluations["timesteps"])
     assert evaluations["timesteps"][0] == 0
+
+
+def test_record_video_of_a_run_and_enjoy_without_a_display(tmp_path, capsys):
+    extra = ["--eval-freq", "-1", "-params", *small_params("meta_trpo")]
+    assert main(zoo_train_command("meta_trpo", tmp_path, extra=extra)) == 0
+    run = tmp_path / "meta_trpo" / "sb3_meta-Navigation2D-v0_1"
+    video = tmp_path / "adapted.gif"
+    capsys.readouterr()
+    assert main(["record-video", str(run), "-o", str(video), "--n-steps", "2", "--task-index", "1", "--n-envs", "4"]) == 0
+    out = capsys.readouterr().out
+    assert "after 0 step(s)" in out and "after 2 step(s)" in out and f"Video: {video}" in out
+    from PIL import Image
+
+    with Image.open(video) as image:
+        assert image.n_frames > 5 and image.size[0] > 2.5 * image.size[1]  # three panels side by side
+    assert main(["record-video", str(run), "-o", str(tmp_path / "adapted.avi")]) == 2
+    assert "record-video writes .gif or .mp4 files" in single_error_line(capsys)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    assert main(["enjoy", str(run)]) == 2
+    assert "enjoy needs a display" in single_error_line(capsys)

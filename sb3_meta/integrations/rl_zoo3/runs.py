@@ -85,14 +85,17 @@ class ZooRun:
             raise ZooUsageError(f"{missing} does not exist; saved models in {self.folder}: {found}.") from error
         return Path(path)
 
-    def make_env(self, n_envs: int | None = None, split: str = "test", seed: int | None = None) -> VecEnv:
-        """The training env's construction again (wrappers, saved ``VecNormalize`` statistics) on ``split``."""
+    def make_env(self, n_envs: int | None = None, split: str = "test", seed: int | None = None, **env_kwargs: Any) -> VecEnv:
+        """The training env's construction again (wrappers, saved ``VecNormalize`` statistics) on ``split``.
+
+        ``env_kwargs`` update the run's (e.g. ``render_mode="rgb_array"``).
+        """
         env = make_zoo_meta_env(
             self.env_id,
             n_envs or self.n_envs,
             split=split,
             seed=self.seed + 1 if seed is None else seed,
-            env_kwargs=self.env_kwargs,
+            env_kwargs={**self.env_kwargs, **env_kwargs},
             env_wrapper=rl_zoo3.utils.get_wrapper_class(self.hyperparams),
             vec_env_wrapper=rl_zoo3.utils.get_wrapper_class(self.hyperparams, "vec_env_wrapper"),  # type: ignore[arg-type]
         )

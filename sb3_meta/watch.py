@@ -1,0 +1,112 @@
+"""``python -m sb3_meta record-video`` and ``enjoy``: a run's meta-policy and adapted policies on a held-out task.
+
+Both load a run folder written by ``train``, adapt its model to one held-out task with the meta-test protocol and
+play one episode before adaptation and after each step, side by side (:mod:`sb3_meta.common.video`):
+``record-video`` writes a GIF or MP4, ``enjoy`` shows it in a window.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+from typing import Any
+
+__all__ = ["add_watch_commands"]
+
+
+class WatchUsageError(ValueError):
+    """Bad input to ``record-video`` / ``enjoy``: ``python -m sb3_meta`` prints its message and returns 2."""
+
+
+def _record(args: argparse.Namespace) -> Any:
+    """Load the run, adapt, record: the :class:`~sb3_meta.common.video.AdaptationVideo`."""
+    if not os.environ.get("DISPLAY"):
+        os.environ.setdefault("MUJOCO_GL", "egl")  # MuJoCo's headless renderer, before mujoco is imported
+    import torch as th
+
+    from sb3_meta.cli import run_folder_of
+    from sb3_meta.common.video import record_adaptation
+    from sb3_meta.vec_env.task_vec_env import get_task_vec_env
+
+    th.set_num_threads(args.num_threads)
+    run = run_folder_of(args)
+    env = run.make_env(n_envs=args.n_envs, split=args.split, seed=args.seed)
+    model = run.load_model(env=env, load_best=args.load_best, device="cpu")
+    tasks = get_task_vec_env(env).sample_tasks(args.task_index + 1, seed=args.seed)
+    render_modes = env.get_attr("metadata", indices=0)[0].get("render_modes", [])
+    render_env = None
+    if "rgb_array" in render_modes:
+        render_env = run.make_env(n_envs=1, split=args.split, seed=args.seed, render_mode="rgb_array",
+                                  width=args.width, height=args.height)  # fmt: skip
+    try:
+        video = record_adaptation(
+            model, env, tasks[args.task_index], args.n_steps, render_env, frame_skip=args.frame_skip, fps=args.fps
+        )
+    finally:
+        if render_env is not None:
+            render_env.close()
+        env.close()
+    returns = ", ".join(f"after {k} step(s) {value:.2f}" for k, value in enumerate(video.returns))
+    print(f"{run.algo} on {run.env_id}, task {video.task}: return {returns}")
+    return video
+
+
+def record_video(args: argparse.Namespace) -> int:
+    """Write the video of a run's meta-policy and adapted policies to ``-o FILE``."""
+    from sb3_meta.common.video import save_video
+
+    if Path(args.output).suffix.lower() not in (".gif", ".mp4"):
+        raise WatchUsageError(f"record-video writes .gif or .mp4 files, got -o {args.output!r}.")
+    print(f"Video: {save_video(_record(args), args.output)}")
+    return 0
+
+
+def enjoy(args: argparse.Namespace) -> int:
+    """Show the video in a matplotlib window (``record-video`` writes it to a file instead)."""
+    import matplotlib
+
+    if matplotlib.get_backend().lower() in ("agg", "pdf", "svg", "ps", "cairo", "template"):
+        raise WatchUsageError(
+            f"enjoy needs a display (matplotlib's backend is {matplotlib.get_backend()!r}): "
+            "use `python -m sb3_meta record-video RUN_FOLDER -o adapted.gif` instead."
+        )
+    import matplotlib.pyplot as plt
+    from matplotlib.animation import FuncAnimation
+
+    video = _record(args)
+    figure, ax = plt.subplots(figsize=(video.frames.shape[2] / 100, video.frames.shape[1] / 100), dpi=100)
+    ax.set_axis_off()
+    image = ax.imshow(video.frames[0])
+
+    def show(i: int) -> list[Any]:
+        image.set_data(video.frames[i])
+        return [image]
+
+    animation = FuncAnimation(figure, show, frames=len(video.frames), interval=1000 / video.fps)
+    plt.show()
+    del animation
+    return 0
+
+
+def add_watch_commands(commands: Any, add_run_arguments: Any, positive_int: Any, non_negative_int: Any) -> None:
+    """Add ``record-video`` and ``enjoy`` to the ``python -m sb3_meta`` sub-command parsers."""
+    for name, func, help_text in (
+        ("record-video", record_video, "render the meta-policy and the adapted policies of a run on a held-out task"),
+        ("enjoy", enjoy, "show what record-video renders, in a window"),
+    ):
+        parser = commands.add_parser(name, help=help_text)
+        add_run_arguments(parser)  # the run folder, --algo/--env/-f/--exp-id, --load-best, --gym-packages
+        if name == "record-video":
+            parser.add_argument("-o", "--output", required=True, help="the video file: .gif or .mp4")
+        parser.add_argument("--n-steps", type=non_negative_int, default=1, help="adaptation steps to show (default: 1)")
+        parser.add_argument("--split", default="test", choices=["test", "train"], help="task split (default: test)")
+        parser.add_argument("--task-index", type=non_negative_int, default=0, help="which task of the seeded draw")
+        parser.add_argument("--seed", type=int, default=0, help="seeds the task draw and the env")
+        parser.add_argument("--n-envs", type=positive_int, help="sub-envs of the adaptation env (default: as in training)")
+        parser.add_argument("--frame-skip", type=positive_int, default=2, help="keep every k-th frame (default: 2)")
+        parser.add_argument("--fps", type=positive_int, default=25)
+        parser.add_argument("--width", type=positive_int, default=240, help="rendered frame width (MuJoCo, MetaWorld)")
+        parser.add_argument("--height", type=positive_int, default=240, help="rendered frame height")
+        parser.add_argument("--num-threads", type=positive_int, default=1, help="torch threads")
+        parser.set_defaults(func=func)

@@ -1,0 +1,62 @@
+"""Watching adaptation: ``sb3_meta.common.video`` (the CLI's ``record-video`` is tested with the zoo runs)."""
+
+import numpy as np
+import pytest
+import torch as th
+
+import sb3_meta
+from sb3_meta import MetaTRPO
+from sb3_meta.common.video import AdaptationVideo, record_adaptation, save_video
+
+th.set_num_threads(1)
+TINY = {"net_arch": [8]}
+
+
+def test_navigation_paths_are_drawn_side_by_side_and_saved(tmp_path):
+    env = sb3_meta.Navigation2DEnv(n_envs=4, seed=0, split="test")
+    model = MetaTRPO("MlpPolicy", env, meta_batch_size=2, episodes_per_task=2, policy_kwargs=TINY, seed=0)
+    task = sb3_meta.GoalTask((0.4, -0.3))
+    video = record_adaptation(model, env, task, n_steps=2, frame_skip=5)
+    assert video.task == task and len(video.returns) == 3 and len(video.episodes) == 3
+    assert video.frames.dtype == np.uint8 and video.frames.ndim == 4 and video.frames.shape[-1] == 3
+    longest = max(len(episode) for episode in video.episodes)
+    assert len(video.frames) == len(range(1, longest + 2, 5))  # one frame per 5 steps of the longest path
+    assert video.frames.shape[2] == 3 * (video.frames.shape[2] // 3)  # three equal panels
+    for k, episode in enumerate(video.episodes):
+        assert video.returns[k] == pytest.approx(float(episode.raw_return))
+    gif = save_video(video, tmp_path / "nav.gif")
+    from PIL import Image
+
+    with Image.open(gif) as image:
+        assert image.n_frames == len(video.frames)
+    with pytest.raises(ValueError, match=r"\.gif or \.mp4"):
+        save_video(video, tmp_path / "nav.avi")
+
+
+def test_a_family_without_positions_needs_a_render_env():
+    pytest.importorskip("mujoco")
+    env = sb3_meta.HalfCheetahDirEnv(n_envs=2, seed=0, split="test", max_episode_steps=5)
+    model = MetaTRPO("MlpPolicy", env, meta_batch_size=2, episodes_per_task=1, policy_kwargs=TINY, seed=0)
+    with pytest.raises(ValueError, match="Pass a render_env made with render_mode='rgb_array'"):
+        record_adaptation(model, env, n_steps=0)
+
+
+def test_mujoco_frames_come_from_the_renderer(monkeypatch):
+    pytest.importorskip("mujoco")
+    monkeypatch.setenv("MUJOCO_GL", "egl")
+    env = sb3_meta.HalfCheetahDirEnv(n_envs=2, seed=0, split="test", max_episode_steps=12)
+    render_env = sb3_meta.HalfCheetahDirEnv(
+        n_envs=1, seed=0, split="test", max_episode_steps=12, render_mode="rgb_array", width=64, height=48
+    )
+    model = MetaTRPO("MlpPolicy", env, meta_batch_size=2, episodes_per_task=1, policy_kwargs=TINY, seed=0)
+    try:
+        video = record_adaptation(model, env, n_steps=1, render_env=render_env, frame_skip=2)
+    except Exception as error:  # no EGL on this machine
+        if "EGL" in str(error) or "GL" in type(error).__name__:
+            pytest.skip(f"no headless OpenGL here: {error}")
+        raise
+    finally:
+        render_env.close()
+    assert isinstance(video, AdaptationVideo)
+    assert video.frames.shape == (5, 48 + 18, 2 * 64, 3)  # 11 rendered steps (not the reset one) every 2nd; title bar
+    assert video.frames[:, 18:].std() > 0  # a picture, not a blank
