@@ -8,7 +8,7 @@ TORCH_INDEX ?=
 export OMP_NUM_THREADS ?= 1
 export MKL_NUM_THREADS ?= 1
 
-.PHONY: install demo test test-ray test-all lint format type bench commit-checks clean
+.PHONY: install demo test test-ray test-all docs lint format type bench commit-checks clean
 
 install: $(VENV)/.installed
 
@@ -17,7 +17,7 @@ $(VENV)/.installed: setup.cfg pyproject.toml
 	$(PY) -m pip install -q --upgrade pip
 	# The CPU build of torch first: a bare `torch` requirement would pull a multi-GB CUDA build.
 	$(PY) -m pip install -q torch==2.13.0 $(if $(TORCH_INDEX),--index-url $(TORCH_INDEX))
-	$(PY) -m pip install -q -e ".[all,tests]"
+	$(PY) -m pip install -q -e ".[all,tests,docs]"
 	touch $@
 
 demo: install
@@ -40,6 +40,11 @@ test-all: install
 	$(PY) -m pytest -m "not ray" -n 2 -q
 	unshare -n bash -c 'ip link set lo up; rm -f /tmp/ray/ray_current_cluster; $(PY) -m pytest -m ray -p no:xdist -q'
 
+# The docs site (docs/_build/html): every page rebuilt (-E), the notebooks executed in quick mode, warnings as errors.
+docs: install
+	$(PY) -m sphinx -b html -W --keep-going -E -q docs docs/_build/html
+	@echo "Docs: docs/_build/html/index.html"
+
 lint: install
 	$(PY) -m ruff check sb3_meta tests benchmarks
 
@@ -56,4 +61,4 @@ bench: install
 commit-checks: lint type test
 
 clean:
-	rm -rf $(VENV) build dist *.egg-info .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) build dist *.egg-info .pytest_cache .mypy_cache .ruff_cache docs/_build docs/notebooks

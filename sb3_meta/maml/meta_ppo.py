@@ -33,6 +33,7 @@ class MetaPPO(MetaOnPolicyAlgorithm):
     :param kl_coef: weight of the KL penalty between pre- and post-update adapted policies (0: none)
     :param target_kl: stop the epochs early once the mean KL exceeds this (``None``: never)
     :param max_grad_norm: gradient clipping of the outer step
+
     The other parameters are those of :class:`~sb3_meta.maml.base.MetaOnPolicyAlgorithm`.
     """
 

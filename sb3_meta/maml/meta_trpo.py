@@ -41,6 +41,7 @@ class MetaTRPO(MetaOnPolicyAlgorithm):
         (as TRPO sub-samples its Fisher-vector products; the gradient and the line search use every task).
         The default 0.25 learned as exact HVPs (1.0) did over 250 meta-iterations of MAML's 2D navigation at a third
         of the update time (docs/results.md, Table 4 section); at least one task always enters.
+
     The other parameters are those of :class:`~sb3_meta.maml.base.MetaOnPolicyAlgorithm`.
     """
 
