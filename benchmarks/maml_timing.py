@@ -2,7 +2,7 @@
 
 For each configuration it times ``--iterations`` meta-iterations after one warm-up and
 compares with the raw simulation time of the same number of env steps (random actions on the
-same VecEnv). Goals (issue #3): update under 25% of the iteration; the whole iteration within
+same VecEnv). Goals: update under 25% of the iteration; the whole iteration within
 1.5x of the raw simulation time; at the Navigation2D paper setting at least 10x faster than
 learn2learn's MAML-TRPO example (~46 s per meta-iteration on this machine, one thread).
 

@@ -1,6 +1,7 @@
 """Tables and curves of docs/results.md, generated from the run files under benchmarks/results/ (never typed).
 
     python benchmarks/report.py navigation          # rewrite the Table 4 section of docs/results.md and its PNGs
+    python benchmarks/report.py readme              # rewrite the README's results table (every benchmark)
 
 Each run folder holds ``run.json`` (settings, budget, machine, date, wall time), ``progress.csv`` (SB3's logger,
 one row per meta-iteration) and ``eval.json`` (meta-test results) — written by ``benchmarks/navigation_table4.py``.
@@ -284,18 +285,94 @@ def replace_section(text: str, section: str, name: str = "navigation-table4", ap
     raise ValueError(f"docs/results.md has no {begin} ... {end} markers to replace.")
 
 
+def _folders(benchmark: str) -> list[tuple[dict[str, Any], dict[str, Any]]]:
+    """(run.json, eval.json) of every finished and evaluated run of ``benchmarks/results/<benchmark>/``."""
+    found = []
+    for folder in sorted((ROOT / "results" / benchmark).glob("*_seed*")):
+        run_file, eval_file = folder / "run.json", folder / "eval.json"
+        if run_file.exists() and eval_file.exists() and "_exact_" not in folder.name:
+            found.append((json.loads(run_file.read_text()), json.loads(eval_file.read_text())))
+    return found
+
+
+CHEETAH_PAPER = {
+    "cheetah_dir": {"meta_trpo": "293 (MAML) / 170 (ANIL paper)", "anil_trpo": "363 (ANIL paper)"},
+    "cheetah_vel": {"meta_trpo": "-139 (ANIL paper)", "anil_trpo": "-121 (ANIL paper)"},
+}
+
+
+def readme_section() -> str:
+    """The README's results table: one row per benchmark and algorithm, from the same run files as docs/results.md."""
+    anchors = {
+        "navigation": "2d-navigation-at-the-maml-papers-setting-finn-et-al-2017-table-4",
+        "cheetah": "halfcheetahdir--halfcheetahvel-at-mamls-setting",
+        "mql": "mql-on-halfcheetahdir--halfcheetahvel-td3-oracle-td3-td3-context-mql",
+    }
+    lines = [
+        "| benchmark | algorithm | seeds | env steps per run | ours | paper | details |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    groups: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for run in load_runs():
+        if run["eval"] and not run["exact"]:
+            groups[run["algo"]].append(run)
+    for algo in [a for a in LABELS if a in groups]:
+        runs = groups[algo]
+        values = [_row(r["eval"]["paper"], "return_mean")[2] for r in runs]
+        lines.append(
+            f"| 2D navigation, return after 2 steps | {LABELS[algo]} | {len(runs)} | "
+            f"{np.mean([r['env_steps'] for r in runs]) / 1e6:.0f}M | {np.mean(values):.2f} ± {np.std(values):.2f} | "
+            f"{PAPER[2]} (MAML, Table 4) | [results](docs/results.md#{anchors['navigation']}) |"
+        )
+    for env_name, title in (("cheetah_dir", "HalfCheetahDir"), ("cheetah_vel", "HalfCheetahVel")):
+        by_algo: dict[str, list[tuple[dict[str, Any], float]]] = defaultdict(list)
+        for run, evaluation in _folders(env_name):
+            after = {row["steps"]: row["return_mean"] for row in evaluation["summary"]}[1]
+            by_algo[run["algo"]].append((run, after))
+        for algo in [a for a in LABELS if a in by_algo]:
+            values = [after for _, after in by_algo[algo]]
+            paper = CHEETAH_PAPER[env_name][algo]
+            steps = np.mean([run["env_steps"] for run, _ in by_algo[algo]])
+            spread = f" ± {np.std(values):.1f}" if len(values) > 1 else ""
+            lines.append(
+                f"| {title}, return after 1 step | {LABELS[algo]} | {len(values)} | {steps / 1e6:.0f}M | "
+                f"{np.mean(values):.1f}{spread} | {paper} | [results](docs/results.md#{anchors['cheetah']}) |"
+            )
+    for folder in sorted((ROOT / "results").glob("mql_*")):
+        scores = []
+        for seed_folder in sorted(folder.glob("context_seed*")):
+            seed = seed_folder.name.removeprefix("context_seed")
+            finals = {}
+            for variant in ("td3", "oracle", "context"):
+                file = folder / f"{variant}_seed{seed}" / "evaluations.json"
+                if not file.exists():
+                    break
+                finals.update({k: float(np.mean(v)) for k, v in json.loads(file.read_text())[-1].items() if k != "timesteps"})
+            else:
+                if finals["oracle"] > finals["td3"]:
+                    scores.append((finals["MQL"] - finals["td3"]) / (finals["oracle"] - finals["td3"]))
+        if scores:
+            steps = json.loads((folder / "context_seed0" / "run.json").read_text())["env_steps"]
+            lines.append(
+                f"| {folder.name.removeprefix('mql_')}, MQL normalised score | MQL | {len(scores)} | {steps / 1e3:.0f}k | "
+                f"{np.mean(scores):.2f} | ≥ 0.5 (target) | [results](docs/results.md#{anchors['mql']}) |"
+            )
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("benchmark", choices=["navigation"])
-    parser.add_argument("--print", action="store_true", help="print the section instead of writing docs/results.md")
+    parser.add_argument("benchmark", choices=["navigation", "readme"])
+    parser.add_argument("--print", action="store_true", help="print the section instead of writing the file")
     args = parser.parse_args()
-    section = navigation_section(load_runs())
+    section = navigation_section(load_runs()) if args.benchmark == "navigation" else readme_section()
     if args.print:
         print(section)
         return
-    results = DOCS / "results.md"
-    atomic_write_text(results, replace_section(results.read_text(), section))
-    print(f"{results}: navigation section rewritten")
+    target = DOCS / "results.md" if args.benchmark == "navigation" else ROOT.parent / "README.md"
+    atomic_write_text(target, replace_section(target.read_text(), section, "navigation-table4" if args.benchmark ==
+                                              "navigation" else "results-table"))  # fmt: skip
+    print(f"{target}: {args.benchmark} section rewritten")
 
 
 if __name__ == "__main__":

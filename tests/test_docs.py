@@ -1,0 +1,47 @@
+"""The README and the docs pages: generated tables up to date, relative links that resolve, no internal wording."""
+
+import importlib.util
+import pathlib
+import re
+import sys
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+PAGES = [ROOT / "README.md", ROOT / "CHANGELOG.md", *sorted((ROOT / "docs").rglob("*.md"))]
+PAGES = [page for page in PAGES if "_build" not in page.parts and "notebooks" not in page.relative_to(ROOT).parts[1:2]]
+
+
+def _report_module():
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        spec = importlib.util.spec_from_file_location("benchmarks_report", ROOT / "benchmarks" / "report.py")
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    return module
+
+
+def test_the_readme_results_table_is_generated_from_the_run_files():
+    readme = (ROOT / "README.md").read_text()
+    block = re.search(r"<!-- results-table:begin -->\n(.*?)\n<!-- results-table:end -->", readme, flags=re.S)
+    assert block is not None
+    assert block.group(1) == _report_module().readme_section(), "run `python benchmarks/report.py readme`"
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_relative_links_and_images_resolve(page):
+    text = page.read_text()
+    for target in re.findall(r"\]\(([^)\s]+)\)", text):
+        if re.match(r"[a-z]+:", target) or target.startswith("#"):
+            continue
+        path = (page.parent / target.split("#")[0]).resolve()
+        assert path.exists(), f"{page.name}: {target} does not exist"
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_no_internal_wording_or_absolute_paths(page):
+    text = page.read_text()
+    assert not re.search(r"\bissue #?\d+|the issue's", text, flags=re.I), page.name
+    assert "/work/" not in text and "../shared" not in text, page.name
