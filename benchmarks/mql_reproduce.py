@@ -79,6 +79,8 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 LABELS = {"td3": "TD3 (no context)", "oracle": "oracle TD3", "TD3-context": "TD3-context", "MQL": "MQL"}
 EVAL_SEED = 2020
+#: the reading of each env's result (prose; the numbers above it are generated)
+READING: dict[str, str] = {}
 
 
 def task_features(task: Any) -> np.ndarray:
@@ -337,7 +339,7 @@ def report(args: argparse.Namespace) -> None:
         lines += ["", f"![MQL on {env_name}](img/{image.name})", ""]
         machine_line = {runs[key][0]["machine"] for key in runs}
         lines.append(f"Machine: {', '.join(sorted(machine_line))}; one torch thread per run, two runs at a time.")
-        lines.append("")
+        lines += ["", READING.get(env_name, ""), ""]
     results_md = DOCS / "results.md"
     section = "\n".join(lines).rstrip()
     atomic_write_text(results_md, replace_section(results_md.read_text(), section, "mql", append=True))

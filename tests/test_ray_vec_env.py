@@ -108,9 +108,9 @@ def test_algorithms_train_and_evaluate_on_ray(local_ray, algo):
 
 
 def test_a_killed_worker_is_a_clear_error_not_a_hang(local_ray):
-    env = TaskVecEnv(
-        RayVecEnv([lambda: sb3_meta.envs.Navigation2D(max_episode_steps=10) for _ in range(4)], num_workers=2, timeout=60)
-    )
+    # the default timeout (300 s): starting the workers took over 60 s on a loaded 2-core machine; the death of a
+    # worker is detected without waiting for it (asserted below)
+    env = TaskVecEnv(RayVecEnv([lambda: sb3_meta.envs.Navigation2D(max_episode_steps=10) for _ in range(4)], num_workers=2))
     try:
         env.reset()
         pid, _ = env.venv.worker_locations()[1]
