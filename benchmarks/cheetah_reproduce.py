@@ -64,12 +64,15 @@ ADAPT_STEPS, EVAL_SEED = (0, 1, 2), 2017
 #: the reading of each env's result (prose; the numbers above it are generated)
 READING = {
     "cheetah_dir": (
-        "Reading: at 20M env steps (63 meta-iterations, about 13% of the 500 meta-iterations MAML's locomotion runs "
-        "could use) the return after one step is still rising steadily for both algorithms, while the pre-adaptation "
-        "return stays flat, as it should for a direction task whose meta-policy cannot know the direction. The gap to "
-        "170 / 293 / 363 reads as budget, not as a wrong inner loop: adaptation already gains about 90 over the "
-        "meta-policy and the curves have not bent. The next step is the same runs for the full budget, which needs "
-        "the Ray scale-out on a machine with more cores."
+        "Reading: two seeds at 20M env steps each (63 meta-iterations, about 13% of the 500 meta-iterations MAML's "
+        "locomotion runs could use). Neither algorithm meets 170 after one step: 40.9 (MAML) and 50.2 (ANIL) on the "
+        "held-out directions, the two seeds' training curves within a few points of each other. The pre-adaptation "
+        "return stays flat, as it should for a direction task whose meta-policy cannot know the direction, while the "
+        "return after one step climbs steadily and faster towards the end (about +20 over the last 5M steps): the gap "
+        "to 170 / 293 / 363 reads as budget, not as a wrong inner loop (adaptation already gains 75-95 over the "
+        "meta-policy and the curves have not bent). The held-out numbers vary more than the training curves because "
+        "they average 2 directions x 20 episodes of one model. The next step is the same runs for the full budget "
+        "(~160M steps, 5-6 hours per run on this machine), which needs the Ray scale-out on a machine with more cores."
     ),
 }
 
