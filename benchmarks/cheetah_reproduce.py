@@ -32,6 +32,7 @@ from stable_baselines3.common.logger import configure
 import sb3_meta
 from sb3_meta.common.evaluation import evaluate_adaptation
 from sb3_meta.common.io import atomic_write_text, save_figure
+from sb3_meta.common.statistics import bootstrap_ci, interquartile_mean
 from sb3_meta.maml import MetaTRPO
 
 ROOT = pathlib.Path(__file__).resolve().parent
@@ -200,16 +201,16 @@ def report(args: argparse.Namespace) -> None:
                     f"| {env_name} | {LABELS[algo]} | mean ± std over {len(values)} seeds | | | | "
                     f"| {np.mean(values):.1f} ± {np.std(values):.1f} | | | | |"
                 )
-        for algo, runs in curves.items():  # mean ± std across seeds, on the steps all of them reached
+        for algo, runs in curves.items():  # IQM and bootstrap CI across seeds, on the steps all of them reached
             grid = np.linspace(max(r[0][0] for r in runs), min(r[0][-1] for r in runs), 100)
             for index, style, what in ((1, "-", "after 1 step"), (2, "--", "before")):
                 values = np.stack([np.interp(grid, r[0], r[index]) for r in runs])
-                mean, std = values.mean(axis=0), values.std(axis=0)
-                (line,) = ax.plot(grid, mean, style, label=f"{LABELS[algo]}, {what} ({len(runs)} seeds)")
-                ax.fill_between(grid, mean - std, mean + std, color=line.get_color(), alpha=0.15)
+                iqm, (low, high) = interquartile_mean(values), bootstrap_ci(values)
+                (line,) = ax.plot(grid, iqm, style, label=f"{LABELS[algo]}, {what} ({len(runs)} seeds)")
+                ax.fill_between(grid, low, high, color=line.get_color(), alpha=0.15)
         ax.set_xlabel("env steps (millions)")
         ax.set_ylabel("mean return over the meta-batch")
-        ax.set_title(f"{env_name}: training curves (mean ± std over seeds)")
+        ax.set_title(f"{env_name}: training curves (IQM, 95% bootstrap CI over seeds)", fontsize=10)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
         fig.tight_layout()

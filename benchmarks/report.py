@@ -27,6 +27,7 @@ sys.path.insert(0, str(ROOT))
 from navigation_table4 import ADAPT_STEPS, PAPER, RESULTS, STEP_SIZE_CANDIDATES, TEST_GOALS  # noqa: E402
 
 from sb3_meta.common.io import atomic_write_text, save_figure  # noqa: E402
+from sb3_meta.common.statistics import bootstrap_ci, interquartile_mean  # noqa: E402
 
 DOCS = ROOT.parent / "docs"
 LABELS = {
@@ -97,16 +98,16 @@ def plot_curves(groups: dict[str, list[dict[str, Any]]], path: pathlib.Path) -> 
         color = None
         for key, style in (("meta/post_adaptation_return", "-"), ("meta/pre_adaptation_return", ":")):
             values = np.stack([smooth(r["curve"][key][:length]) for r in runs])
-            mean, std = values.mean(0), values.std(0)
+            mean, (low, high) = interquartile_mean(values), bootstrap_ci(values)
             stage = "after 1 step" if "post" in key else "before adaptation"
             label = f"{LABELS[algo].replace('`', '')}, {stage} ({len(runs)} seeds)"
             (line,) = ax.plot(x, mean, style, color=color, label=label, linewidth=1.4)
             color = line.get_color()
-            ax.fill_between(x, mean - std, mean + std, color=color, alpha=0.18)
+            ax.fill_between(x, low, high, color=color, alpha=0.18)
     ax.axhline(PAPER[1], color="black", linewidth=0.8, linestyle="--", label="MAML paper, after 1 step (-11.68)")
     ax.set_xlabel("meta-iteration (80,000 env steps each)")
     ax.set_ylabel("training-batch return (10-iteration average)")
-    ax.set_title("2D navigation: meta-training curves, mean ± std over seeds", fontsize=10)
+    ax.set_title("2D navigation: meta-training curves, IQM and 95% bootstrap CI over seeds (rliable)", fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="lower right")
     figure.tight_layout()

@@ -60,3 +60,22 @@ def test_mujoco_frames_come_from_the_renderer(monkeypatch):
     assert isinstance(video, AdaptationVideo)
     assert video.frames.shape == (5, 48 + 18, 2 * 64, 3)  # 11 rendered steps (not the reset one) every 2nd; title bar
     assert video.frames[:, 18:].std() > 0  # a picture, not a blank
+
+
+def test_metaworld_frames_come_from_its_renderer(monkeypatch):
+    pytest.importorskip("metaworld")
+    monkeypatch.setenv("MUJOCO_GL", "egl")
+    kwargs = dict(seed=0, split="test", max_episode_steps=12)
+    env = sb3_meta.ML1Env("reach-v3", n_envs=2, **kwargs)
+    render_env = sb3_meta.ML1Env("reach-v3", n_envs=1, render_mode="rgb_array", width=48, height=40, **kwargs)
+    model = MetaTRPO("MlpPolicy", env, meta_batch_size=2, episodes_per_task=1, policy_kwargs=TINY, seed=0)
+    try:
+        video = record_adaptation(model, env, n_steps=1, render_env=render_env, frame_skip=3)
+    except Exception as error:  # no EGL on this machine
+        if "EGL" in str(error) or "GL" in type(error).__name__:
+            pytest.skip(f"no headless OpenGL here: {error}")
+        raise
+    finally:
+        render_env.close()
+        env.close()
+    assert video.frames.shape == (3, 40 + 18, 2 * 48, 3) and video.frames[:, 18:].std() > 0

@@ -12,8 +12,8 @@ __all__ = ["bootstrap_ci", "interquartile_mean"]
 def interquartile_mean(values: np.ndarray, axis: int = 0) -> np.ndarray:
     """The mean of the middle 50% of ``values`` along ``axis`` (the runs): robust to an outlier seed, as rliable's IQM.
 
-    Like rliable, it trims 25% on each side (``scipy.stats.trim_mean(values, 0.25)``); with fewer than 4 runs it is
-    the mean of the runs left after trimming, i.e. the median for 1-3 runs.
+    Like rliable, it trims 25% on each side (``scipy.stats.trim_mean(values, 0.25)``): ``floor(n / 4)`` runs at each
+    end, so with fewer than 4 runs nothing is trimmed and it is their mean.
     """
     values = np.sort(np.asarray(values, dtype=np.float64), axis=axis)
     n = values.shape[axis]
