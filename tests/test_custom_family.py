@@ -6,9 +6,11 @@ trains and meta-tests MetaTRPO on it, the third MQL. The tests below check what 
 
 import pathlib
 import re
+import shlex
 
 import gymnasium as gym
 import numpy as np
+import pytest
 import torch as th
 
 from sb3_meta import make_meta_vec_env
@@ -59,3 +61,22 @@ def test_mql_trains_and_adapts():
     assert model.num_timesteps >= 600
     assert result.returns[0].shape == result.returns[1].shape == (4,)
     assert np.all(np.isfinite(result.returns[1])) and np.all(result.returns[1] <= 0)
+
+
+def test_the_zoo_trains_the_family_from_the_guides_yaml(tmp_path, monkeypatch, capsys):
+    pytest.importorskip("rl_zoo3")
+    from sb3_meta.cli import main
+
+    text = GUIDE.read_text()
+    (tmp_path / "point_goal.yml").write_text(re.search(r"```yaml\n(.*?)```", text, flags=re.S).group(1))
+    command = shlex.split(re.search(r"```bash\n(.*?)```", text, flags=re.S).group(1))
+    assert command[:3] == ["python", "-m", "sb3_meta"]
+    arguments = command[3:]
+    arguments[arguments.index("--gym-packages") + 1] = "math"  # the family is registered in this process already
+    monkeypatch.chdir(tmp_path)
+    assert main([*arguments, "--num-threads", "1"]) == 0
+    run = tmp_path / "logs" / "meta_trpo" / "tutorial-PointGoal1D-v0_1"
+    assert (run / "tutorial-PointGoal1D-v0.zip").is_file(), sorted(p.name for p in (tmp_path / "logs").rglob("*"))
+    capsys.readouterr()
+    assert main(["evaluate", str(run), "--n-tasks", "2", "--plot", ""]) == 0
+    assert "meta_trpo on tutorial/PointGoal1D-v0" in capsys.readouterr().out
