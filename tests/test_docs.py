@@ -45,3 +45,16 @@ def test_no_internal_wording_or_absolute_paths(page):
     text = page.read_text()
     assert not re.search(r"\bissue #?\d+|the issue's", text, flags=re.I), page.name
     assert "/work/" not in text and "../shared" not in text, page.name
+
+
+def test_the_task_distribution_guide_runs_as_written():
+    pytest.importorskip("mujoco")
+    guide = ROOT / "docs" / "guide" / "task_distributions.md"
+    blocks = re.findall(r"```python\n(.*?)```", guide.read_text(), flags=re.S)
+    assert len(blocks) == 2
+    namespace: dict = {}
+    for index, block in enumerate(blocks):
+        exec(compile(block, f"{guide}:block{index}", "exec"), namespace)
+    assert len(namespace["tasks"]) == 4 and namespace["env"].num_envs == 4
+    episodes = namespace["env"].episodes_by_task()
+    assert set(episodes) == set(namespace["tasks"]) and all(len(e) >= 1 for e in episodes.values())
