@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import functools
 import json
 import os
 import pathlib
@@ -54,16 +55,32 @@ ENVS = {
         "paper": {"meta_trpo": (293.0, "MAML paper, Table 5"), "anil_trpo": (363.0, "ANIL paper")},
         "target": 170.0,
     },
-    "cheetah_vel": {
-        "make": sb3_meta.HalfCheetahVelEnv,
+    "cheetah_vel": {  # MAML's range, which the ANIL paper's numbers use
+        "make": functools.partial(sb3_meta.HalfCheetahVelEnv, velocity_range=(0.0, 2.0)),
         "test_tasks": 40,
         "paper": {"meta_trpo": (-139.0, "ANIL paper (MAML)"), "anil_trpo": (-121.0, "ANIL paper (ANIL)")},
         "target": -139.0,
+    },
+    "cheetah_vel_0_3": {  # ProMP's and PEARL's range (the env's default): no MAML / ANIL number to compare with
+        "make": sb3_meta.HalfCheetahVelEnv,
+        "test_tasks": 40,
+        "paper": {"meta_trpo": (float("nan"), "none for this range"), "anil_trpo": (float("nan"), "none for this range")},
+        "target": float("nan"),
     },
 }
 ADAPT_STEPS, EVAL_SEED = (0, 1, 2), 2017
 #: the reading of each env's result (prose; the numbers above it are generated)
 READING = {
+    "cheetah_vel_0_3": (
+        "Reading: target velocities U[0, 3] (ProMP's and PEARL's range, the env's default), a range for which neither "
+        "the MAML nor the ANIL paper reports a number; this run was meant as the HalfCheetahVel row and used the wrong "
+        "range, which is why `cheetah_vel` above was rerun with MAML's U[0, 2]. Standing still scores about -300 here "
+        "(the mean |v_goal| is 1.5 over 200 steps): at 20M steps the meta-policy reaches -278 and one inner step "
+        "gains nothing (-282), so the policy learned to move little and adaptation has not started to pay off. Its "
+        "training curve is lost (the rerun reused the folder and overwrote progress.csv; see run.json); what was "
+        "printed during the run: the training-batch return after one step rose from -379 (0.3M steps) to -302 (4.2M), "
+        "-263 (9.9M) and -266 (19.5M), with the pre-adaptation return within 6 of it throughout."
+    ),
     "cheetah_dir": (
         "Reading: two seeds at 20M env steps each (63 meta-iterations, about 13% of the 500 meta-iterations MAML's "
         "locomotion runs could use). Neither algorithm meets 170 after one step: 40.9 (MAML) and 50.2 (ANIL) on the "
@@ -155,9 +172,12 @@ def report(args: argparse.Namespace) -> None:
         "pre- and post-adaptation), 2x100 ReLU, inner step 0.1, KL 0.01, HVPs on a quarter of the tasks. Meta-test: "
         "20 episodes per task before adaptation and after each step (step sizes 0.1, then 0.05).",
         "",
-        "Commands: `python benchmarks/cheetah_reproduce.py train --env cheetah_dir --algo <algo> --seed <k> --iterations 63` "
-        "(one torch thread, two runs at a time on the 2-vCPU machine), then `... evaluate` and `... report`.",
-        "",
+        "Commands: `python benchmarks/cheetah_reproduce.py train --env <env> --algo <algo> --seed <k> --iterations 63` "
+        "(one torch thread, two runs at a time on the 2-vCPU machine), then `... evaluate` and `... report`. "
+        "`cheetah_vel` draws target velocities from U[0, 2] (MAML's range, the ANIL paper's numbers), "
+        "`cheetah_vel_0_3` from U[0, 3] (ProMP's and PEARL's).",
+    ]  # fmt: skip
+    header = [
         "| env | algorithm | seed | iterations | env steps | wall | after 0 steps | after 1 step | after 2 steps "
         "| paper (1 step) | target | date |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
@@ -166,6 +186,7 @@ def report(args: argparse.Namespace) -> None:
         results_dir = ROOT / "results" / env_name
         if not results_dir.is_dir():
             continue
+        lines += ["", f"### {env_name}", "", *header]
         fig, ax = plt.subplots(figsize=(6, 3.6))
         curves: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
         finals: dict[str, list[float]] = {}
@@ -174,14 +195,15 @@ def report(args: argparse.Namespace) -> None:
             if not run_file.exists():
                 continue
             run = json.loads(run_file.read_text())
-            progress = pd.read_csv(folder / "progress.csv")
-            curves.setdefault(run["algo"], []).append(
-                (
-                    progress["time/total_timesteps"].to_numpy() / 1e6,
-                    progress["meta/post_adaptation_return"].to_numpy(),
-                    progress["meta/pre_adaptation_return"].to_numpy(),
+            if (folder / "progress.csv").exists():  # (lost for one run: see its run.json's note)
+                progress = pd.read_csv(folder / "progress.csv")
+                curves.setdefault(run["algo"], []).append(
+                    (
+                        progress["time/total_timesteps"].to_numpy() / 1e6,
+                        progress["meta/post_adaptation_return"].to_numpy(),
+                        progress["meta/pre_adaptation_return"].to_numpy(),
+                    )
                 )
-            )
             if not eval_file.exists():
                 continue
             rows = {row["steps"]: row for row in json.loads(eval_file.read_text())["summary"]}
@@ -190,10 +212,11 @@ def report(args: argparse.Namespace) -> None:
             finals.setdefault(run["algo"], []).append(after)
             cells = [f"{rows[k]['return_mean']:.1f} ± {rows[k]['return_std']:.1f}" for k in ADAPT_STEPS]
             met = "met" if after >= spec["target"] else "not met"
+            met = "n/a" if np.isnan(spec["target"]) else f"≥ {spec['target']:g}: {met}"
             budget = f"{run['iterations']} | {run['env_steps'] / 1e6:.1f}M | {run['train_time_s'] / 60:.0f} min"
             lines.append(
                 f"| {env_name} | {LABELS[run['algo']]} | {run['seed']} | {budget} | {' | '.join(cells)} "
-                f"| {paper:g} ({source}) | ≥ {spec['target']:g}: {met} | {run['finished'][:10]} |"
+                f"| {paper:g} ({source}) | {met} | {run['finished'][:10]} |".replace("nan (", "(")
             )
         for algo, values in finals.items():
             if len(values) > 1:
@@ -208,15 +231,18 @@ def report(args: argparse.Namespace) -> None:
                 iqm, (low, high) = interquartile_mean(values), bootstrap_ci(values)
                 (line,) = ax.plot(grid, iqm, style, label=f"{LABELS[algo]}, {what} ({len(runs)} seeds)")
                 ax.fill_between(grid, low, high, color=line.get_color(), alpha=0.15)
-        ax.set_xlabel("env steps (millions)")
-        ax.set_ylabel("mean return over the meta-batch")
-        ax.set_title(f"{env_name}: training curves (IQM, 95% bootstrap CI over seeds)", fontsize=10)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
-        fig.tight_layout()
-        image = DOCS / "img" / f"{env_name}_curves.png"
-        save_figure(fig, image)
-        lines += ["", f"![{env_name} curves](img/{image.name})", "", READING.get(env_name, ""), ""]
+        if curves:
+            ax.set_xlabel("env steps (millions)")
+            ax.set_ylabel("mean return over the meta-batch")
+            ax.set_title(f"{env_name}: training curves (IQM, 95% bootstrap CI over seeds)", fontsize=10)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7)
+            fig.tight_layout()
+            image = DOCS / "img" / f"{env_name}_curves.png"
+            save_figure(fig, image)
+            lines += ["", f"![{env_name} curves](img/{image.name})"]
+        plt.close(fig)
+        lines += ["", READING.get(env_name, ""), ""]
     results_md = DOCS / "results.md"
     section = "\n".join(lines).rstrip()
     atomic_write_text(results_md, replace_section(results_md.read_text(), section, "cheetah", append=True))
