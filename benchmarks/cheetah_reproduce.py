@@ -102,6 +102,8 @@ def machine() -> str:
 def train(args: argparse.Namespace) -> None:
     name = f"{args.algo}_seed{args.seed}"
     folder, models = ROOT / "results" / args.env / name, ROOT / "models" / args.env
+    if (folder / "run.json").exists() and not args.force:  # its progress.csv would be truncated at once
+        raise SystemExit(f"{folder} already holds a run: pass --force to replace it, or choose another --seed.")
     folder.mkdir(parents=True, exist_ok=True)
     models.mkdir(parents=True, exist_ok=True)
     env = ENVS[args.env]["make"](n_envs=40, seed=args.seed)  # one sub-env per task, 20 episodes each
@@ -259,6 +261,7 @@ def main() -> None:
     train_parser.add_argument("--seed", type=int, default=0)
     train_parser.add_argument("--iterations", type=int, default=63)
     train_parser.add_argument("--update-threads", type=int, default=None)
+    train_parser.add_argument("--force", action="store_true", help="replace an existing run of the same name")
     train_parser.set_defaults(func=train)
     eval_parser = commands.add_parser("evaluate")
     eval_parser.add_argument("--force", action="store_true")

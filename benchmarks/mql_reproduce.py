@@ -199,6 +199,8 @@ def train(args: argparse.Namespace) -> None:
     preset = PRESETS[args.env]
     name = f"{args.variant}_seed{args.seed}"
     folder, models = ROOT / "results" / f"mql_{args.env}" / name, ROOT / "models" / f"mql_{args.env}"
+    if (folder / "run.json").exists() and not args.force:  # its progress.csv would be truncated at once
+        raise SystemExit(f"{folder} already holds a run: pass --force to replace it, or choose another --seed.")
     folder.mkdir(parents=True, exist_ok=True)
     models.mkdir(parents=True, exist_ok=True)
     oracle = args.variant == "oracle"
@@ -361,6 +363,7 @@ def main() -> None:
     train_parser.add_argument("--net-arch", type=int, nargs="+", default=[128, 128])
     train_parser.add_argument("--adaptation-steps", type=int, default=100)
     train_parser.add_argument("--progress-bar", action="store_true")
+    train_parser.add_argument("--force", action="store_true", help="replace an existing run of the same name")
     train_parser.set_defaults(func=train)
     commands.add_parser("report").set_defaults(func=report)
     args = parser.parse_args()
