@@ -71,6 +71,15 @@ ENVS = {
 ADAPT_STEPS, EVAL_SEED = (0, 1, 2), 2017
 #: the reading of each env's result (prose; the numbers above it are generated)
 READING = {
+    "cheetah_vel": (
+        "Reading: one seed of MAML at 20M env steps with MAML's target velocities U[0, 2] (standing still scores "
+        "about -200). After one step -184.4 on 40 held-out velocities, against -139 (the ANIL paper's MAML): not met. "
+        "The meta-policy itself improved (training batch: -286 at 0.3M steps, -174 at 20M) but one inner step gains "
+        "only about 6 over it (-190.6 before), and the training curve shows the two returns within a few points all "
+        "along: the inner step has not yet learned to tell velocities apart, which on a velocity task is where MAML's "
+        "gain comes from. The ANIL run and a second seed did not fit in this session (the ANIL run was stopped to "
+        "rerun MAML on the right range, see cheetah_vel_0_3)."
+    ),
     "cheetah_vel_0_3": (
         "Reading: target velocities U[0, 3] (ProMP's and PEARL's range, the env's default), a range for which neither "
         "the MAML nor the ANIL paper reports a number; this run was meant as the HalfCheetahVel row and used the wrong "
