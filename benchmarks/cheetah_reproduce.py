@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 import torch as th
-from report import replace_section  # benchmarks/report.py
+from report import write_results_section  # benchmarks/report.py
 from stable_baselines3.common.logger import configure
 
 import sb3_meta
@@ -254,10 +254,7 @@ def report(args: argparse.Namespace) -> None:
             lines += ["", f"![{env_name} curves](img/{image.name})"]
         plt.close(fig)
         lines += ["", READING.get(env_name, ""), ""]
-    results_md = DOCS / "results.md"
-    section = "\n".join(lines).rstrip()
-    atomic_write_text(results_md, replace_section(results_md.read_text(), section, "cheetah", append=True))
-    print(section)
+    print(write_results_section(lines, "cheetah"))
 
 
 def main() -> None:

@@ -37,7 +37,7 @@ import gymnasium as gym
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from report import replace_section  # benchmarks/report.py
+from report import write_results_section  # benchmarks/report.py
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.noise import NormalActionNoise
@@ -356,10 +356,7 @@ def report(args: argparse.Namespace) -> None:
         machine_line = {runs[key][0]["machine"] for key in runs}
         lines.append(f"Machine: {', '.join(sorted(machine_line))}; one torch thread per run, two runs at a time.")
         lines += ["", READING.get(env_name, ""), ""]
-    results_md = DOCS / "results.md"
-    section = "\n".join(lines).rstrip()
-    atomic_write_text(results_md, replace_section(results_md.read_text(), section, "mql", append=True))
-    print(section)
+    print(write_results_section(lines, "mql"))
 
 
 def main() -> None:

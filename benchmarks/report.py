@@ -275,6 +275,14 @@ def navigation_section(runs: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def write_results_section(lines: list[str], name: str) -> str:
+    """Replace (or append) the ``name`` block of docs/results.md with ``lines``; return the section."""
+    results_md = DOCS / "results.md"
+    section = "\n".join(lines).rstrip()
+    atomic_write_text(results_md, replace_section(results_md.read_text(), section, name, append=True))
+    return section
+
+
 def replace_section(text: str, section: str, name: str = "navigation-table4", append: bool = False) -> str:
     """Replace the block between ``<!-- name:begin -->`` and ``<!-- name:end -->`` by ``section`` (or append it)."""
     begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"

@@ -16,7 +16,11 @@ def test_navigation_paths_are_drawn_side_by_side_and_saved(tmp_path):
     env = sb3_meta.Navigation2DEnv(n_envs=4, seed=0, split="test")
     model = MetaTRPO("MlpPolicy", env, meta_batch_size=2, episodes_per_task=2, policy_kwargs=TINY, seed=0)
     task = sb3_meta.GoalTask((0.4, -0.3))
+    import matplotlib
+
+    backend = matplotlib.get_backend()
     video = record_adaptation(model, env, task, n_steps=2, frame_skip=5)
+    assert matplotlib.get_backend() == backend  # drawn off-screen: an interactive session keeps its backend
     assert video.task == task and len(video.returns) == 3 and len(video.episodes) == 3
     assert video.frames.dtype == np.uint8 and video.frames.ndim == 4 and video.frames.shape[-1] == 3
     longest = max(len(episode) for episode in video.episodes)
@@ -41,6 +45,18 @@ def test_a_family_without_positions_needs_a_render_env():
         record_adaptation(model, env, n_steps=0)
 
 
+def record_or_skip(model, env, render_env, frame_skip):
+    """``record_adaptation`` with a render env, skipped where there is no headless OpenGL (EGL)."""
+    try:
+        return record_adaptation(model, env, n_steps=1, render_env=render_env, frame_skip=frame_skip)
+    except Exception as error:
+        if "EGL" in str(error) or "GL" in type(error).__name__:
+            pytest.skip(f"no headless OpenGL here: {error}")
+        raise
+    finally:
+        render_env.close()
+
+
 def test_mujoco_frames_come_from_the_renderer(monkeypatch):
     pytest.importorskip("mujoco")
     monkeypatch.setenv("MUJOCO_GL", "egl")
@@ -49,14 +65,7 @@ def test_mujoco_frames_come_from_the_renderer(monkeypatch):
         n_envs=1, seed=0, split="test", max_episode_steps=12, render_mode="rgb_array", width=64, height=48
     )
     model = MetaTRPO("MlpPolicy", env, meta_batch_size=2, episodes_per_task=1, policy_kwargs=TINY, seed=0)
-    try:
-        video = record_adaptation(model, env, n_steps=1, render_env=render_env, frame_skip=2)
-    except Exception as error:  # no EGL on this machine
-        if "EGL" in str(error) or "GL" in type(error).__name__:
-            pytest.skip(f"no headless OpenGL here: {error}")
-        raise
-    finally:
-        render_env.close()
+    video = record_or_skip(model, env, render_env, frame_skip=2)
     assert isinstance(video, AdaptationVideo)
     assert video.frames.shape == (5, 48 + 18, 2 * 64, 3)  # 11 rendered steps (not the reset one) every 2nd; title bar
     assert video.frames[:, 18:].std() > 0  # a picture, not a blank
@@ -69,13 +78,6 @@ def test_metaworld_frames_come_from_its_renderer(monkeypatch):
     env = sb3_meta.ML1Env("reach-v3", n_envs=2, **kwargs)
     render_env = sb3_meta.ML1Env("reach-v3", n_envs=1, render_mode="rgb_array", width=48, height=40, **kwargs)
     model = MetaTRPO("MlpPolicy", env, meta_batch_size=2, episodes_per_task=1, policy_kwargs=TINY, seed=0)
-    try:
-        video = record_adaptation(model, env, n_steps=1, render_env=render_env, frame_skip=3)
-    except Exception as error:  # no EGL on this machine
-        if "EGL" in str(error) or "GL" in type(error).__name__:
-            pytest.skip(f"no headless OpenGL here: {error}")
-        raise
-    finally:
-        render_env.close()
-        env.close()
+    video = record_or_skip(model, env, render_env, frame_skip=3)
+    env.close()
     assert video.frames.shape == (3, 40 + 18, 2 * 48, 3) and video.frames[:, 18:].std() > 0

@@ -134,10 +134,8 @@ def _episode_return(episode: Episode) -> float:
 
 def _path_frames(episode: Episode, task: Any, title: str, frame_skip: int) -> np.ndarray:
     """Frames of a 2D path growing step by step towards the goal (Navigation2D: the observation is the position)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     goal = np.asarray(getattr(task, "goal", ()), dtype=float)
     if goal.shape != (2,) or episode.observations.shape[1] != 2:
@@ -150,7 +148,9 @@ def _path_frames(episode: Episode, task: Any, title: str, frame_skip: int) -> np
     if episode.next_observations is not None:
         positions = np.concatenate([positions, episode.next_observations[-1:]])
     limit = max(0.6, float(np.abs(positions).max()) + 0.05, float(np.abs(goal).max()) + 0.1)
-    figure, ax = plt.subplots(figsize=(3.2, 3.4), dpi=80)
+    figure = Figure(figsize=(3.2, 3.4), dpi=80)  # off-screen: the caller's pyplot backend is left alone
+    canvas = FigureCanvasAgg(figure)
+    ax = figure.add_subplot()
     ax.set(xlim=(-limit, limit), ylim=(-limit, limit), aspect="equal")
     ax.set_title(title, fontsize=9)
     ax.plot(*goal, "*", color="tab:red", markersize=14)
@@ -161,9 +161,8 @@ def _path_frames(episode: Episode, task: Any, title: str, frame_skip: int) -> np
     for end in range(1, len(positions) + 1, frame_skip):
         line.set_data(positions[:end, 0], positions[:end, 1])
         head.set_data(positions[end - 1 : end, 0], positions[end - 1 : end, 1])
-        figure.canvas.draw()
-        frames.append(np.asarray(figure.canvas.buffer_rgba())[..., :3].copy())  # type: ignore[attr-defined]
-    plt.close(figure)
+        canvas.draw()
+        frames.append(np.asarray(canvas.buffer_rgba())[..., :3].copy())
     return np.stack(frames)
 
 
