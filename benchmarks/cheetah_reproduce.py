@@ -23,17 +23,17 @@ import os
 import pathlib
 import platform
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 import torch as th
-from report import write_results_section  # benchmarks/report.py
+from report import draw_seed_curves, write_results_section  # benchmarks/report.py
 from stable_baselines3.common.logger import configure
 
 import sb3_meta
 from sb3_meta.common.evaluation import evaluate_adaptation
 from sb3_meta.common.io import atomic_write_text, save_figure
-from sb3_meta.common.statistics import bootstrap_ci, interquartile_mean
 from sb3_meta.maml import MetaTRPO
 
 ROOT = pathlib.Path(__file__).resolve().parent
@@ -108,24 +108,44 @@ def machine() -> str:
     return f"{platform.machine()}, {os.cpu_count()} cores, {platform.python_implementation()} {platform.python_version()}"
 
 
-def train(args: argparse.Namespace) -> None:
+def train_run(
+    args: argparse.Namespace,
+    script: str,
+    make_env: Callable[[], Any],
+    steps_per_iteration: int,
+    settings: dict[str, Any],
+    extra: dict[str, Any] | None = None,
+    **model_kwargs: Any,
+) -> dict[str, Any]:
+    """Train one MetaTRPO run of ``args`` (``env``, ``algo``, ``seed``, ``iterations``, ``force``) and keep its files.
+
+    The CSV log and ``run.json`` (what, the command, machine, start and finish, wall time, env steps) go to
+    ``benchmarks/results/<env>/<algo>_seed<k>/``, the model to ``benchmarks/models/<env>/<algo>_seed<k>.zip``.
+    A finished run is never replaced without ``--force`` (its progress.csv would be truncated at once).
+
+    :param script: the benchmark script's file name, for the command in ``run.json``
+    :param make_env: builds the training env (called after the ``--force`` check)
+    :param settings: MetaTRPO's keyword arguments, recorded in ``run.json``
+    :param extra: more fields for ``run.json``
+    :param model_kwargs: MetaTRPO keyword arguments that are not part of the setting (threads)
+    """  # fmt: skip
     name = f"{args.algo}_seed{args.seed}"
-    folder, models = ROOT / "results" / args.env / name, ROOT / "models" / args.env
-    if (folder / "run.json").exists() and not args.force:  # its progress.csv would be truncated at once
+    folder, model_file = ROOT / "results" / args.env / name, ROOT / "models" / args.env / f"{name}.zip"
+    if (folder / "run.json").exists() and not args.force:
         raise SystemExit(f"{folder} already holds a run: pass --force to replace it, or choose another --seed.")
     folder.mkdir(parents=True, exist_ok=True)
-    models.mkdir(parents=True, exist_ok=True)
-    env = ENVS[args.env]["make"](n_envs=40, seed=args.seed)  # one sub-env per task, 20 episodes each
-    kwargs = {**SETTING, **ALGOS[args.algo]}
-    model = MetaTRPO("MlpPolicy", env, seed=args.seed, update_threads=args.update_threads, **kwargs)
+    model_file.parent.mkdir(parents=True, exist_ok=True)
+    env = make_env()
+    model = MetaTRPO("MlpPolicy", env, seed=args.seed, **settings, **model_kwargs)
     model.set_logger(configure(str(folder), ["csv"]))
     record: dict[str, Any] = {
         "benchmark": args.env,
+        **(extra or {}),
         "algo": args.algo,
         "seed": args.seed,
         "iterations": args.iterations,
-        "settings": {k: (str(v) if k == "policy_kwargs" else v) for k, v in kwargs.items()},
-        "command": f"python benchmarks/cheetah_reproduce.py train --env {args.env} --algo {args.algo} --seed {args.seed} "
+        "settings": {k: (str(v) if k == "policy_kwargs" else v) for k, v in settings.items()},
+        "command": f"python benchmarks/{script} train --env {args.env} --algo {args.algo} --seed {args.seed} "
         f"--iterations {args.iterations}",
         "machine": machine(),
         "started": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
@@ -133,18 +153,25 @@ def train(args: argparse.Namespace) -> None:
     }
     atomic_write_text(folder / "run.json", json.dumps(record, indent=2))
     start = time.perf_counter()
-    model.learn(args.iterations * STEPS_PER_ITERATION)
-    model.save(models / f"{name}.zip")
+    model.learn(args.iterations * steps_per_iteration)
+    model.save(model_file)
     record.update(
         status="done",
         finished=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         train_time_s=time.perf_counter() - start,
         env_steps=model.num_timesteps,
-        model=str((models / f"{name}.zip").relative_to(ROOT.parent)),
+        model=str(model_file.relative_to(ROOT.parent)),
     )
     atomic_write_text(folder / "run.json", json.dumps(record, indent=2))
     env.close()
     print(f"{args.env}/{name}: {args.iterations} iterations in {record['train_time_s']:.0f} s")
+    return record
+
+
+def train(args: argparse.Namespace) -> None:
+    make = functools.partial(ENVS[args.env]["make"], n_envs=40, seed=args.seed)  # one sub-env per task
+    train_run(args, "cheetah_reproduce.py", make, STEPS_PER_ITERATION, {**SETTING, **ALGOS[args.algo]},
+              update_threads=args.update_threads)  # fmt: skip
 
 
 def evaluate(args: argparse.Namespace) -> None:
@@ -235,13 +262,8 @@ def report(args: argparse.Namespace) -> None:
                     f"| {env_name} | {LABELS[algo]} | mean ± std over {len(values)} seeds | | | | "
                     f"| {np.mean(values):.1f} ± {np.std(values):.1f} | | | | |"
                 )
-        for algo, runs in curves.items():  # IQM and bootstrap CI across seeds, on the steps all of them reached
-            grid = np.linspace(max(r[0][0] for r in runs), min(r[0][-1] for r in runs), 100)
-            for index, style, what in ((1, "-", "after 1 step"), (2, "--", "before")):
-                values = np.stack([np.interp(grid, r[0], r[index]) for r in runs])
-                iqm, (low, high) = interquartile_mean(values), bootstrap_ci(values)
-                (line,) = ax.plot(grid, iqm, style, label=f"{LABELS[algo]}, {what} ({len(runs)} seeds)")
-                ax.fill_between(grid, low, high, color=line.get_color(), alpha=0.15)
+        for algo, runs in curves.items():
+            draw_seed_curves(ax, runs, LABELS[algo])
         if curves:
             ax.set_xlabel("env steps (millions)")
             ax.set_ylabel("mean return over the meta-batch")
@@ -257,26 +279,38 @@ def report(args: argparse.Namespace) -> None:
     print(write_results_section(lines, "cheetah"))
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def run_commands(
+    description: str,
+    envs: list[str],
+    default_iterations: int,
+    commands_: dict[str, Callable[[argparse.Namespace], None]],
+    add_train_arguments: Callable[[argparse.ArgumentParser], Any] | None = None,
+) -> None:
+    """The command line of a reproduction script: ``train --env --algo --seed --iterations [--force]``,
+    ``evaluate [--force]`` and ``report``, each run by the function of that name in ``commands_``."""  # fmt: skip
+    parser = argparse.ArgumentParser(description=description, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--num-threads", type=int, default=1)
     commands = parser.add_subparsers(dest="command", required=True)
     train_parser = commands.add_parser("train")
-    train_parser.add_argument("--env", choices=list(ENVS), default="cheetah_dir")
+    train_parser.add_argument("--env", choices=envs, default=envs[0])
     train_parser.add_argument("--algo", choices=list(ALGOS), required=True)
     train_parser.add_argument("--seed", type=int, default=0)
-    train_parser.add_argument("--iterations", type=int, default=63)
-    train_parser.add_argument("--update-threads", type=int, default=None)
+    train_parser.add_argument("--iterations", type=int, default=default_iterations)
     train_parser.add_argument("--force", action="store_true", help="replace an existing run of the same name")
-    train_parser.set_defaults(func=train)
+    if add_train_arguments is not None:
+        add_train_arguments(train_parser)
     eval_parser = commands.add_parser("evaluate")
     eval_parser.add_argument("--force", action="store_true")
-    eval_parser.set_defaults(func=evaluate)
-    commands.add_parser("report").set_defaults(func=report)
+    commands.add_parser("report")
     args = parser.parse_args()
     th.set_num_threads(args.num_threads)
     np.set_printoptions(precision=3)
-    args.func(args)
+    commands_[args.command](args)
+
+
+def main() -> None:
+    run_commands(__doc__ or "", list(ENVS), 63, {"train": train, "evaluate": evaluate, "report": report},
+                 lambda p: p.add_argument("--update-threads", type=int, default=None))  # fmt: skip
 
 
 if __name__ == "__main__":

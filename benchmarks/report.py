@@ -275,6 +275,20 @@ def navigation_section(runs: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def draw_seed_curves(ax: Any, runs: list[tuple[np.ndarray, np.ndarray, np.ndarray]], label: str) -> None:
+    """Draw one algorithm's training curves on ``ax``: IQM and 95% bootstrap CI over seeds, after 1 step and before.
+
+    ``runs`` holds one ``(env steps, after 1 step, before)`` triple of arrays per seed; the curves are interpolated on
+    the steps all seeds reached.
+    """
+    grid = np.linspace(max(r[0][0] for r in runs), min(r[0][-1] for r in runs), 100)
+    for index, style, what in ((1, "-", "after 1 step"), (2, "--", "before")):
+        values = np.stack([np.interp(grid, r[0], r[index]) for r in runs])
+        iqm, (low, high) = interquartile_mean(values), bootstrap_ci(values)
+        (line,) = ax.plot(grid, iqm, style, label=f"{label}, {what} ({len(runs)} seed{'s' * (len(runs) > 1)})")
+        ax.fill_between(grid, low, high, color=line.get_color(), alpha=0.15)
+
+
 def write_results_section(lines: list[str], name: str) -> str:
     """Replace (or append) the ``name`` block of docs/results.md with ``lines``; return the section."""
     results_md = DOCS / "results.md"
@@ -310,12 +324,33 @@ CHEETAH_PAPER = {
 }
 
 
+def _ml1_rows(link: str) -> list[str]:
+    """The README rows of the ML1 runs: success after one step, ours and MetaWorld's evaluation."""
+    lines = []
+    for env_name, task in (("ml1_reach", "reach-v3"), ("ml1_push", "push-v3")):
+        by_algo: dict[str, list[tuple[dict[str, Any], float, float]]] = defaultdict(list)
+        for run, evaluation in _folders(env_name):
+            after = {row["steps"]: row["success_mean"] for row in evaluation["summary"]}[1]
+            by_algo[run["algo"]].append((run, after, evaluation["metaworld"]["mean_success_rate"]))
+        for algo in [a for a in LABELS if a in by_algo]:
+            runs = by_algo[algo]
+            steps = np.mean([run["env_steps"] for run, _, _ in runs])
+            paper = "≥ 0.9 (target)" if task == "reach-v3" else "1.00 after 3,000 iterations (thesis)"
+            lines.append(
+                f"| ML1 {task}, success after 1 step (ours / MetaWorld's evaluation) | {LABELS[algo]} | {len(runs)} | "
+                f"{steps / 1e6:.0f}M | {np.mean([r[1] for r in runs]):.2f} / {np.mean([r[2] for r in runs]):.2f} | "
+                f"{paper} | [results]({link}) |"
+            )
+    return lines
+
+
 def readme_section() -> str:
     """The README's results table: one row per benchmark and algorithm, from the same run files as docs/results.md."""
     anchors = {
         "navigation": "2d-navigation-at-the-maml-papers-setting-finn-et-al-2017-table-4",
         "cheetah": "halfcheetahdir--halfcheetahvel-at-mamls-setting",
         "mql": "mql-on-halfcheetahdir--halfcheetahvel-td3-oracle-td3-td3-context-mql",
+        "ml1": "metaworld-ml1-reach-v3--push-v3-at-100k-env-steps-per-meta-iteration",
     }
     lines = [
         "| benchmark | algorithm | seeds | env steps per run | ours | paper | details |",
@@ -347,6 +382,7 @@ def readme_section() -> str:
                 f"| {title}, return after 1 step | {LABELS[algo]} | {len(values)} | {steps / 1e6:.0f}M | "
                 f"{np.mean(values):.1f}{spread} | {paper} | [results](docs/results.md#{anchors['cheetah']}) |"
             )
+    lines += _ml1_rows(f"docs/results.md#{anchors['ml1']}")
     for folder in sorted((ROOT / "results").glob("mql_*")):
         scores = []
         for seed_folder in sorted(folder.glob("context_seed*")):

@@ -1,0 +1,177 @@
+"""MetaWorld ML1 reach-v3 / push-v3 with MetaTRPO (MAML) and ANIL: train, evaluate, report, one run per (algo, seed).
+
+Setting: 2x100 ReLU, inner step 0.1, KL bound 0.01, 10 goals x 10 episodes of 500 steps per meta-iteration
+(100k env steps, pre- and post-adaptation), one sub-env per goal. The goals are those of ``metaworld.ML1(task,
+seed=0)`` for every run (the run's ``--seed`` seeds the policy and the sampling), so all runs meet the same 50 train
+and 50 held-out goals. Targets: reach, success after one step >= 0.9 on held-out goals in our protocol and in
+MetaWorld's own evaluation; push, the curve towards the thesis' 100% (MAML-TRPO / ANIL-TRPO after 3,000 epochs).
+
+    python benchmarks/ml1_reproduce.py train --env ml1_reach --algo meta_trpo --seed 0 --iterations 70
+    python benchmarks/ml1_reproduce.py evaluate    # every trained model: our protocol and MetaWorld's
+    python benchmarks/ml1_reproduce.py report      # table + curves into docs/results.md and docs/img
+
+Files: ``benchmarks/results/<env>/<algo>_seed<k>/`` (``progress.csv``, ``run.json``, ``eval.json``) and the model
+``benchmarks/models/<env>/<algo>_seed<k>.zip``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import functools
+import json
+import pathlib
+from typing import Any
+
+import numpy as np
+import torch as th
+from cheetah_reproduce import ALGOS, LABELS, run_commands, train_run  # benchmarks/cheetah_reproduce.py
+from report import draw_seed_curves, write_results_section  # benchmarks/report.py
+
+import sb3_meta
+from sb3_meta.common.evaluation import evaluate_adaptation
+from sb3_meta.common.io import atomic_write_text, save_figure
+from sb3_meta.maml import MetaTRPO
+
+ROOT = pathlib.Path(__file__).resolve().parent
+DOCS = ROOT.parent / "docs"
+GOALS_SEED, EVAL_SEED, TASKS, EPISODES, HORIZON, TEST_GOALS = 0, 2017, 10, 10, 500, 20
+SETTING = {
+    "meta_batch_size": TASKS,
+    "episodes_per_task": EPISODES,
+    "inner_lr": 0.1,
+    "target_kl": 0.01,
+    "policy_kwargs": {"net_arch": [100, 100], "activation_fn": th.nn.ReLU},
+}
+STEPS_PER_ITERATION = TASKS * EPISODES * HORIZON * 2
+ENVS = {"ml1_reach": "reach-v3", "ml1_push": "push-v3"}
+TARGET = {"ml1_reach": 0.9, "ml1_push": float("nan")}
+#: the reading of each env's result (prose; the numbers above it are generated)
+READING: dict[str, str] = {}
+
+
+def make_env(env_name: str, n_envs: int, seed: int, split: str = "train") -> Any:
+    """``n_envs`` sub-envs of ML1(task) with the fixed goal set of ``GOALS_SEED``; ``seed`` seeds the sampling."""
+    return sb3_meta.ML1Env(ENVS[env_name], n_envs=n_envs, seed=seed, split=split, env_kwargs={"seed": GOALS_SEED})
+
+
+def train(args: argparse.Namespace) -> None:
+    train_run(args, "ml1_reproduce.py", functools.partial(make_env, args.env, TASKS, args.seed), STEPS_PER_ITERATION,
+              {**SETTING, **ALGOS[args.algo]}, extra={"task": ENVS[args.env], "goals_seed": GOALS_SEED})  # fmt: skip
+
+
+def evaluate(args: argparse.Namespace) -> None:
+    from sb3_meta.integrations import metaworld_evaluate
+
+    for env_name, task in ENVS.items():
+        results_dir = ROOT / "results" / env_name
+        if not results_dir.is_dir():
+            continue
+        env = make_env(env_name, TEST_GOALS, EVAL_SEED, split="test")
+        for folder in sorted(results_dir.iterdir()):
+            model_file = ROOT / "models" / env_name / f"{folder.name}.zip"
+            if not model_file.exists() or ((folder / "eval.json").exists() and not args.force):
+                continue
+            model = MetaTRPO.load(model_file, device="cpu")
+            th.manual_seed(EVAL_SEED)
+            result = evaluate_adaptation(model, env, n_tasks=TEST_GOALS, seed=EVAL_SEED, adapt_steps=(0, 1),
+                                         episodes_per_task=EPISODES)  # fmt: skip
+            print(f"{env_name}/{folder.name}\n{result.table()}", flush=True)
+            th.manual_seed(EVAL_SEED)
+            scored = metaworld_evaluate(model, "ML1", task, seed=GOALS_SEED)  # MetaWorld's defaults, 2 rounds
+            print(f"MetaWorld's evaluation: success {scored.mean_success_rate:.3f}, return {scored.mean_return:.1f}")
+            payload = {
+                "summary": result.summary(),
+                "step_sizes": result.step_sizes,
+                "tasks": [str(t) for t in result.tasks],
+                "episodes_per_task": EPISODES,
+                "metaworld": {
+                    key: getattr(scored, key)
+                    for key in ("mean_success_rate", "mean_return", "num_evals", "adaptation_episodes", "evaluation_episodes")
+                },
+                "date": datetime.date.today().isoformat(),
+            }
+            atomic_write_text(folder / "eval.json", json.dumps(payload, indent=2))
+        env.close()
+
+
+def report(args: argparse.Namespace) -> None:
+    import matplotlib.pyplot as plt
+    import pandas as pd
+
+    lines = [
+        "## MetaWorld ML1 reach-v3 / push-v3 at 100k env steps per meta-iteration",
+        "",
+        "Generated by `python benchmarks/ml1_reproduce.py report` from `benchmarks/results/ml1_*/` (do not edit by "
+        f"hand). Setting: {TASKS} goals x {EPISODES} episodes of {HORIZON} steps per meta-iteration "
+        f"({STEPS_PER_ITERATION // 1000}k env steps, pre- and post-adaptation), 2x100 ReLU, inner step 0.1, KL 0.01, "
+        f"the goals of `metaworld.ML1(task, seed={GOALS_SEED})`. Success: `info[\"success\"]` at any step of an "
+        f"episode. Our protocol: {TEST_GOALS} held-out goals, {EPISODES} episodes each before the step and after it. "
+        "MetaWorld's: `metaworld.evaluation.metalearning_evaluation` through `sb3_meta.integrations.metaworld_evaluate` "
+        "(20 sub-envs over the first 40 held-out goals, 2 rounds, one step on 10 episodes, 3 evaluation episodes that "
+        "end at the first success).",
+        "",
+        "Commands: `python benchmarks/ml1_reproduce.py train --env <env> --algo <algo> --seed <k> --iterations <n>` "
+        "(one torch thread, beside one other run on the 2-vCPU machine), then `... evaluate` and `... report`.",
+    ]  # fmt: skip
+    header = [
+        "| task | algorithm | seed | iterations | env steps | wall | success before | after 1 step "
+        "| MetaWorld's evaluation | return before / after | target | date |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]  # fmt: skip
+    for env_name, task in ENVS.items():
+        results_dir = ROOT / "results" / env_name
+        if not results_dir.is_dir():
+            continue
+        lines += ["", f"### {env_name} ({task})", "", *header]
+        curves: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
+        for folder in sorted(results_dir.iterdir()):
+            run_file, eval_file = folder / "run.json", folder / "eval.json"
+            if not (run_file.exists() and eval_file.exists()):
+                continue
+            run, evaluation = json.loads(run_file.read_text()), json.loads(eval_file.read_text())
+            progress = pd.read_csv(folder / "progress.csv")
+            curves.setdefault(run["algo"], []).append(
+                (
+                    progress["time/total_timesteps"].to_numpy() / 1e6,
+                    progress["meta/post_adaptation_success"].to_numpy(),
+                    progress["meta/pre_adaptation_success"].to_numpy(),
+                )
+            )
+            rows = {row["steps"]: row for row in evaluation["summary"]}
+            target = TARGET[env_name]
+            met = "n/a" if np.isnan(target) else f"≥ {target:g} (both): " + (
+                "met" if min(rows[1]["success_mean"], evaluation["metaworld"]["mean_success_rate"]) >= target
+                else "not met"
+            )  # fmt: skip
+            lines.append(
+                f"| {task} | {LABELS[run['algo']]} | {run['seed']} | {run['iterations']} | "
+                f"{run['env_steps'] / 1e6:.1f}M | {run['train_time_s'] / 60:.0f} min | {rows[0]['success_mean']:.2f} | "
+                f"{rows[1]['success_mean']:.2f} | {evaluation['metaworld']['mean_success_rate']:.2f} | "
+                f"{rows[0]['return_mean']:.0f} / {rows[1]['return_mean']:.0f} | {met} | {run['finished'][:10]} |"
+            )
+        if curves:
+            fig, ax = plt.subplots(figsize=(6, 3.6))
+            for algo, runs in curves.items():
+                draw_seed_curves(ax, runs, LABELS[algo])
+            ax.set_xlabel("env steps (millions)")
+            ax.set_ylabel("success rate over the meta-batch")
+            ax.set_ylim(-0.02, 1.02)
+            ax.set_title(f"ML1 {task}: training curves", fontsize=10)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7)
+            fig.tight_layout()
+            image = DOCS / "img" / f"{env_name}_curves.png"
+            save_figure(fig, image)
+            plt.close(fig)
+            lines += ["", f"![{env_name} curves](img/{image.name})"]
+        lines += ["", READING.get(env_name, ""), ""]
+    print(write_results_section(lines, "ml1"))
+
+
+def main() -> None:
+    run_commands(__doc__ or "", list(ENVS), 70, {"train": train, "evaluate": evaluate, "report": report})
+
+
+if __name__ == "__main__":
+    main()
