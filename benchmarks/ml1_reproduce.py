@@ -47,7 +47,17 @@ STEPS_PER_ITERATION = TASKS * EPISODES * HORIZON * 2
 ENVS = {"ml1_reach": "reach-v3", "ml1_push": "push-v3"}
 TARGET = {"ml1_reach": 0.9, "ml1_push": float("nan")}
 #: the reading of each env's result (prose; the numbers above it are generated)
-READING: dict[str, str] = {}
+READING: dict[str, str] = {
+    "ml1_reach": (
+        "Reading: one seed of MAML, 70 meta-iterations (7M env steps, 61 min beside another run). One inner step takes "
+        "the success rate on 20 held-out goals from 0.28 to 1.00 (every goal, every episode), and MetaWorld's own "
+        "evaluation gives 1.00 as well: the >= 0.9 target is met in both protocols. On the training batch the success "
+        "after one step first reaches 0.9 at iteration 10 (1M env steps) and stays at 0.98-1.00 from iteration 15 on, "
+        "while the success before the step wanders between 0.1 and 0.6: the meta-policy moves towards the region of "
+        "the goals and the one step, on 10 episodes, points it at the goal, which is the behaviour MAML is meant to "
+        "learn. Reach is the easy ML1 task; this run used about 1/340 of the budget of the thesis' 3,000 iterations of 800k env steps."
+    ),
+}
 
 
 def make_env(env_name: str, n_envs: int, seed: int, split: str = "train") -> Any:
