@@ -38,8 +38,17 @@ from sb3_meta.maml import MetaTRPO
 
 ROOT = pathlib.Path(__file__).resolve().parent
 DOCS = ROOT.parent / "docs"
-ALGOS: dict[str, dict[str, Any]] = {"meta_trpo": {}, "anil_trpo": {"adapt_layers": "head"}}
-LABELS = {"meta_trpo": "MetaTRPO (MAML)", "anil_trpo": "MetaTRPO, adapt_layers='head' (ANIL)"}
+ALGOS: dict[str, dict[str, Any]] = {
+    "meta_trpo": {},
+    "anil_trpo": {"adapt_layers": "head"},
+    # rllab's (MAML's code) and sb3-contrib TRPO's backtracking factor, against MetaTRPO's default 0.5
+    "meta_trpo_ls08": {"line_search_shrinking_factor": 0.8},
+}
+LABELS = {
+    "meta_trpo": "MetaTRPO (MAML)",
+    "anil_trpo": "MetaTRPO, adapt_layers='head' (ANIL)",
+    "meta_trpo_ls08": "MetaTRPO (MAML), line_search_shrinking_factor=0.8",
+}
 SETTING = {
     "meta_batch_size": 40,
     "episodes_per_task": 20,
@@ -72,13 +81,20 @@ ADAPT_STEPS, EVAL_SEED = (0, 1, 2), 2017
 #: the reading of each env's result (prose; the numbers above it are generated)
 READING = {
     "cheetah_vel": (
-        "Reading: one seed of MAML at 20M env steps with MAML's target velocities U[0, 2] (standing still scores "
-        "about -200). After one step -184.4 on 40 held-out velocities, against -139 (the ANIL paper's MAML): not met. "
-        "The meta-policy itself improved (training batch: -286 at 0.3M steps, -174 at 20M) but one inner step gains "
-        "only about 6 over it (-190.6 before), and the training curve shows the two returns within a few points all "
-        "along: the inner step has not yet learned to tell velocities apart, which on a velocity task is where MAML's "
-        "gain comes from. The ANIL run and a second seed did not fit in this session (the ANIL run was stopped to "
-        "rerun MAML on the right range, see cheetah_vel_0_3)."
+        "Reading: two seeds each of MAML and ANIL at 20M env steps with MAML's target velocities U[0, 2] (standing "
+        "still scores about -200). After one step -184.0 (MAML) and -180.2 (ANIL) on 40 held-out velocities, against "
+        "-139 and -121 (ANIL paper): not met, and the seeds agree within 3. The meta-policy itself improves (training "
+        "batch after one step: -249 to -273 at the first iteration, -163 to -170 at the last) but the inner step's gain "
+        "shrinks as it does: +9.5 to +11.3 on average over the first 10 iterations, +0.8 to +3.7 over the last "
+        "10, and +3.5 to +7.8 on the held-out velocities. So at this budget the policies learn a good average gait "
+        "and not yet how to change speed from one step of 20 episodes, which is where MAML's gain on a velocity task "
+        "comes from. Every outer step of every run here rejected TRPO's full step and took the half step "
+        "(`line_search_shrinking_factor=0.5`, MetaTRPO's default), so each iteration used a KL of about 0.003 of "
+        "the 0.01 bound. The `meta_trpo_ls08` row repeats seed 0 with 0.8 (rllab's and sb3-contrib TRPO's factor, "
+        "the one MAML's own code used) for 30 iterations: the 0.8 step is accepted every time (KL 0.0074 on average), "
+        "and the training-batch return over iterations 21-30 is -191 against -205 with 0.5, about 10 iterations "
+        "ahead; but its adaptation gain collapses as fast (+1.2 over iterations 21-30, -2.1 on the held-out "
+        "velocities). A larger step makes the meta-policy learn faster; it does not by itself make the step adapt."
     ),
     "cheetah_vel_0_3": (
         "Reading: target velocities U[0, 3] (ProMP's and PEARL's range, the env's default), a range for which neither "
@@ -99,7 +115,9 @@ READING = {
         "to 170 / 293 / 363 reads as budget, not as a wrong inner loop (adaptation already gains 75-95 over the "
         "meta-policy and the curves have not bent). The held-out numbers vary more than the training curves because "
         "they average 2 directions x 20 episodes of one model. The next step is the same runs for the full budget "
-        "(~160M steps, 5-6 hours per run on this machine), which needs the Ray scale-out on a machine with more cores."
+        "(~160M steps, 5-6 hours per run on this machine), which needs the Ray scale-out on a machine with more cores. "
+        "As on HalfCheetahVel below, every outer step rejected TRPO's full step and took the half step (KL about 0.003 "
+        "of the 0.01 bound), which slows the meta-policy down; see the `meta_trpo_ls08` run there."
     ),
 }
 
@@ -245,7 +263,7 @@ def report(args: argparse.Namespace) -> None:
             if not eval_file.exists():
                 continue
             rows = {row["steps"]: row for row in json.loads(eval_file.read_text())["summary"]}
-            paper, source = spec["paper"][run["algo"]]
+            paper, source = spec["paper"][run["algo"] if run["algo"] in spec["paper"] else "meta_trpo"]  # a MAML variant
             after = rows[1]["return_mean"]
             finals.setdefault(run["algo"], []).append(after)
             cells = [f"{rows[k]['return_mean']:.1f} ± {rows[k]['return_std']:.1f}" for k in ADAPT_STEPS]

@@ -55,7 +55,8 @@ READING: dict[str, str] = {
         "after one step first reaches 0.9 at iteration 10 (1M env steps) and stays at 0.98-1.00 from iteration 15 on, "
         "while the success before the step wanders between 0.1 and 0.6: the meta-policy moves towards the region of "
         "the goals and the one step, on 10 episodes, points it at the goal, which is the behaviour MAML is meant to "
-        "learn. Reach is the easy ML1 task; this run used about 1/340 of the budget of the thesis' 3,000 iterations of 800k env steps."
+        "learn. Reach is the easy ML1 task; this run used about 1/340 of the budget of the thesis' 3,000 iterations "
+        "of 800k env steps."
     ),
 }
 
