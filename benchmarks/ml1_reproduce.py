@@ -58,6 +58,18 @@ READING: dict[str, str] = {
         "learn. Reach is the easy ML1 task; this run used about 1/340 of the budget of the thesis' 3,000 iterations "
         "of 800k env steps."
     ),
+    "ml1_push": (
+        "Reading: one seed of MAML, 36 meta-iterations (3.6M env steps, 57 min beside another run), 1.2% of the "
+        "thesis' 3,000 iterations in iterations and 0.15% in env steps. Push is learning but far from the thesis' "
+        "100%: on 20 held-out goals the success rate is 0.10 before and 0.16 after one step, and on the training batch "
+        "the return after one step rose steadily (about 100 over iterations 1-6, 470 over 31-36) with the success "
+        "rate at 0.10-0.12 at the end, so the budget, not a plateau, is what stops it here; at this machine's "
+        "~1.2k push steps/s the thesis' budget is about 23 days. MetaWorld's evaluation gives 1.00 for the same "
+        "model, which shows how its count is biased on ML1: evaluation episodes end at the first success, and the first "
+        "3 episodes to finish across the 20 sub-envs are the ones counted for the (single) task class, so a few goals "
+        "solved early fill the count. Our protocol counts every goal's episodes; read MetaWorld's number for ML1 with "
+        "that in mind (on reach both say 1.00, and ours is the one that checks every goal)."
+    ),
 }
 
 
