@@ -49,14 +49,15 @@ TARGET = {"ml1_reach": 0.9, "ml1_push": float("nan")}
 #: the reading of each env's result (prose; the numbers above it are generated)
 READING: dict[str, str] = {
     "ml1_reach": (
-        "Reading: one seed of MAML, 70 meta-iterations (7M env steps, 61 min beside another run). One inner step takes "
-        "the success rate on 20 held-out goals from 0.28 to 1.00 (every goal, every episode), and MetaWorld's own "
-        "evaluation gives 1.00 as well: the >= 0.9 target is met in both protocols. On the training batch the success "
-        "after one step first reaches 0.9 at iteration 10 (1M env steps) and stays at 0.98-1.00 from iteration 15 on, "
-        "while the success before the step wanders between 0.1 and 0.6: the meta-policy moves towards the region of "
-        "the goals and the one step, on 10 episodes, points it at the goal, which is the behaviour MAML is meant to "
-        "learn. Reach is the easy ML1 task; this run used about 1/340 of the budget of the thesis' 3,000 iterations "
-        "of 800k env steps."
+        "Reading: MAML, seed 0 for 70 meta-iterations (7M env steps, 61 min beside another run) and seed 1 for 20 "
+        "(2M, what the session had time for). Seed 0: one inner step takes the success rate on 20 held-out goals from "
+        "0.28 to 1.00 (every goal, every episode); seed 1, at 2M steps: 0.18 to 0.94. "
+        "MetaWorld's own evaluation gives 1.00 for both: the >= 0.9 target is met in both "
+        "protocols by both seeds. On the training batch the success after one step first reaches 0.9 at iteration 10 "
+        "(seed 0) and 15 (seed 1) and stays at about 0.9-1.0 from there, while the success before the step wanders "
+        "between 0.1 and 0.6: the meta-policy moves towards the region of the goals and the one step, on 10 "
+        "episodes, points it at the goal, which is what MAML is meant to learn. Reach is the easy ML1 task; seed 0 "
+        "used about 1/340 of the budget of the thesis' 3,000 iterations of 800k env steps."
     ),
     "ml1_push": (
         "Reading: one seed of MAML, 36 meta-iterations (3.6M env steps, 57 min beside another run), 1.2% of the "
