@@ -23,7 +23,7 @@ import os
 import pathlib
 import platform
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
@@ -32,7 +32,7 @@ from report import draw_seed_curves, write_results_section  # benchmarks/report.
 from stable_baselines3.common.logger import configure
 
 import sb3_meta
-from sb3_meta.common.evaluation import evaluate_adaptation
+from sb3_meta.common.evaluation import AdaptationResult, evaluate_adaptation
 from sb3_meta.common.io import atomic_write_text, save_figure
 from sb3_meta.maml import MetaTRPO
 
@@ -192,27 +192,37 @@ def train(args: argparse.Namespace) -> None:
               update_threads=args.update_threads)  # fmt: skip
 
 
+def models_to_evaluate(env_name: str, force: bool) -> Iterator[tuple[pathlib.Path, MetaTRPO]]:
+    """(run folder, loaded model) of every trained run of ``env_name`` without an ``eval.json`` (every one if ``force``);
+    torch's seed is reset to ``EVAL_SEED`` before each is yielded."""  # fmt: skip
+    for folder in sorted((ROOT / "results" / env_name).iterdir()):
+        model_file = ROOT / "models" / env_name / f"{folder.name}.zip"
+        if model_file.exists() and (force or not (folder / "eval.json").exists()):
+            model = MetaTRPO.load(model_file, device="cpu")
+            th.manual_seed(EVAL_SEED)
+            yield folder, model
+
+
+def write_evaluation(folder: pathlib.Path, result: AdaptationResult, episodes_per_task: int, **extra: Any) -> None:
+    """Print ``result`` and write it, with ``extra`` fields, as ``folder/eval.json``."""
+    print(f"{folder.parent.name}/{folder.name}\n{result.table()}", flush=True)
+    payload = {"summary": result.summary(), "step_sizes": result.step_sizes, "tasks": [str(t) for t in result.tasks],
+               "episodes_per_task": episodes_per_task, **extra, "date": datetime.date.today().isoformat()}  # fmt: skip
+    atomic_write_text(folder / "eval.json", json.dumps(payload, indent=2))
+
+
 def evaluate(args: argparse.Namespace) -> None:
     for env_name, spec in ENVS.items():
-        results_dir = ROOT / "results" / env_name
-        if not results_dir.is_dir():
+        if not (ROOT / "results" / env_name).is_dir():
             continue
         n_tasks = spec["test_tasks"]
         env = spec["make"](n_envs=n_tasks, seed=EVAL_SEED, split="test")
         tasks = env.sample_tasks(n_tasks, split="test", seed=EVAL_SEED, replace=False) if n_tasks == 2 else None
-        for folder in sorted(results_dir.iterdir()):
-            model_file = ROOT / "models" / env_name / f"{folder.name}.zip"
-            if not model_file.exists() or ((folder / "eval.json").exists() and not args.force):
-                continue
-            model = MetaTRPO.load(model_file, device="cpu")
-            th.manual_seed(EVAL_SEED)
+        for folder, model in models_to_evaluate(env_name, args.force):
             result = evaluate_adaptation(
                 model, env, n_tasks=n_tasks, tasks=tasks, seed=EVAL_SEED, adapt_steps=ADAPT_STEPS, episodes_per_task=20
             )
-            print(f"{env_name}/{folder.name}\n{result.table()}", flush=True)
-            payload = {"summary": result.summary(), "step_sizes": result.step_sizes, "tasks": [str(t) for t in result.tasks],
-                       "episodes_per_task": 20, "date": datetime.date.today().isoformat()}  # fmt: skip
-            atomic_write_text(folder / "eval.json", json.dumps(payload, indent=2))
+            write_evaluation(folder, result, 20)
         env.close()
 
 

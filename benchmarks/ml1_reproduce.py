@@ -17,7 +17,6 @@ Files: ``benchmarks/results/<env>/<algo>_seed<k>/`` (``progress.csv``, ``run.jso
 from __future__ import annotations
 
 import argparse
-import datetime
 import functools
 import json
 import pathlib
@@ -25,13 +24,19 @@ from typing import Any
 
 import numpy as np
 import torch as th
-from cheetah_reproduce import ALGOS, LABELS, run_commands, train_run  # benchmarks/cheetah_reproduce.py
+from cheetah_reproduce import (  # benchmarks/cheetah_reproduce.py
+    ALGOS,
+    LABELS,
+    models_to_evaluate,
+    run_commands,
+    train_run,
+    write_evaluation,
+)
 from report import draw_seed_curves, write_results_section  # benchmarks/report.py
 
 import sb3_meta
 from sb3_meta.common.evaluation import evaluate_adaptation
-from sb3_meta.common.io import atomic_write_text, save_figure
-from sb3_meta.maml import MetaTRPO
+from sb3_meta.common.io import save_figure
 
 ROOT = pathlib.Path(__file__).resolve().parent
 DOCS = ROOT.parent / "docs"
@@ -88,34 +93,17 @@ def evaluate(args: argparse.Namespace) -> None:
     from sb3_meta.integrations import metaworld_evaluate
 
     for env_name, task in ENVS.items():
-        results_dir = ROOT / "results" / env_name
-        if not results_dir.is_dir():
+        if not (ROOT / "results" / env_name).is_dir():
             continue
         env = make_env(env_name, TEST_GOALS, EVAL_SEED, split="test")
-        for folder in sorted(results_dir.iterdir()):
-            model_file = ROOT / "models" / env_name / f"{folder.name}.zip"
-            if not model_file.exists() or ((folder / "eval.json").exists() and not args.force):
-                continue
-            model = MetaTRPO.load(model_file, device="cpu")
-            th.manual_seed(EVAL_SEED)
+        for folder, model in models_to_evaluate(env_name, args.force):
             result = evaluate_adaptation(model, env, n_tasks=TEST_GOALS, seed=EVAL_SEED, adapt_steps=(0, 1),
                                          episodes_per_task=EPISODES)  # fmt: skip
-            print(f"{env_name}/{folder.name}\n{result.table()}", flush=True)
             th.manual_seed(EVAL_SEED)
             scored = metaworld_evaluate(model, "ML1", task, seed=GOALS_SEED)  # MetaWorld's defaults, 2 rounds
             print(f"MetaWorld's evaluation: success {scored.mean_success_rate:.3f}, return {scored.mean_return:.1f}")
-            payload = {
-                "summary": result.summary(),
-                "step_sizes": result.step_sizes,
-                "tasks": [str(t) for t in result.tasks],
-                "episodes_per_task": EPISODES,
-                "metaworld": {
-                    key: getattr(scored, key)
-                    for key in ("mean_success_rate", "mean_return", "num_evals", "adaptation_episodes", "evaluation_episodes")
-                },
-                "date": datetime.date.today().isoformat(),
-            }
-            atomic_write_text(folder / "eval.json", json.dumps(payload, indent=2))
+            keys = ("mean_success_rate", "mean_return", "num_evals", "adaptation_episodes", "evaluation_episodes")
+            write_evaluation(folder, result, EPISODES, metaworld={key: getattr(scored, key) for key in keys})
         env.close()
 
 
