@@ -41,7 +41,7 @@ DOCS = ROOT.parent / "docs"
 ALGOS: dict[str, dict[str, Any]] = {
     "meta_trpo": {},
     "anil_trpo": {"adapt_layers": "head"},
-    # rllab's (MAML's code) and sb3-contrib TRPO's backtracking factor, against MetaTRPO's default 0.5
+    # rllab's (MAML's code) and sb3-contrib TRPO's backtracking factor, MetaTRPO's default since these runs
     "meta_trpo_ls08": {"line_search_shrinking_factor": 0.8},
 }
 LABELS = {
@@ -50,6 +50,7 @@ LABELS = {
     "meta_trpo_ls08": "MetaTRPO (MAML), line_search_shrinking_factor=0.8",
 }
 SETTING = {
+    "line_search_shrinking_factor": 0.5,  # what these runs were made with (MetaTRPO's default then, 0.8 now)
     "meta_batch_size": 40,
     "episodes_per_task": 20,
     "inner_lr": 0.1,
@@ -84,16 +85,16 @@ READING = {
         "Reading: two seeds each of MAML and ANIL at 20M env steps with MAML's target velocities U[0, 2] (standing "
         "still scores about -200). After one step -184.0 (MAML) and -180.2 (ANIL) on 40 held-out velocities, against "
         "-139 and -121 (ANIL paper): not met, and the seeds agree within 3. The meta-policy itself improves (training "
-        "batch after one step: -249 to -273 at the first iteration, -163 to -170 at the last) but the inner step's gain "
-        "shrinks as it does: +9.5 to +11.3 on average over the first 10 iterations, +0.8 to +3.7 over the last "
-        "10, and +3.5 to +7.8 on the held-out velocities. So at this budget the policies learn a good average gait "
-        "and not yet how to change speed from one step of 20 episodes, which is where MAML's gain on a velocity task "
-        "comes from. Every outer step of every run here rejected TRPO's full step and took the half step "
-        "(`line_search_shrinking_factor=0.5`, MetaTRPO's default), so each iteration used a KL of about 0.003 of "
-        "the 0.01 bound. The `meta_trpo_ls08` row repeats seed 0 with 0.8 (rllab's and sb3-contrib TRPO's factor, "
-        "the one MAML's own code used) for 30 iterations: the 0.8 step is accepted every time (KL 0.0074 on average), "
-        "and the training-batch return over iterations 21-30 is -191 against -205 with 0.5, about 10 iterations "
-        "ahead; but its adaptation gain collapses as fast (+1.2 over iterations 21-30, -2.1 on the held-out "
+        "batch after one step: -249 to -273 at the first iteration, -163 to -170 at the last) but the inner step's gain"
+        " shrinks as it does: +9.5 to +11.3 on average over the first 10 iterations, +0.8 to +3.7 over the last 10, and"
+        " +3.5 to +7.8 on the held-out velocities. So at this budget the policies learn a good average gait and not yet"
+        " how to change speed from one step of 20 episodes, which is where MAML's gain on a velocity task comes from. "
+        "Every outer step of every run here rejected TRPO's full step and took the half step "
+        "(`line_search_shrinking_factor=0.5`, MetaTRPO's default at the time; 0.8 since), so each iteration used a KL "
+        "of about 0.003 of the 0.01 bound. The `meta_trpo_ls08` row repeats seed 0 with 0.8 (rllab's and sb3-contrib "
+        "TRPO's factor, the one MAML's own code used) for 30 iterations: the 0.8 step is accepted every time (KL 0.0074"
+        " on average), and the training-batch return over iterations 21-30 is -191 against -205 with 0.5, about 10 "
+        "iterations ahead; but its adaptation gain collapses as fast (+1.2 over iterations 21-30, -2.1 on the held-out "
         "velocities). A larger step makes the meta-policy learn faster; it does not by itself make the step adapt."
     ),
     "cheetah_vel_0_3": (

@@ -26,8 +26,9 @@ from sb3_meta.common.evaluation import evaluate_adaptation
 from sb3_meta.maml import MetaPPO, MetaTRPO
 
 ALGOS: dict[str, tuple[type, dict[str, Any]]] = {
-    "meta_trpo": (MetaTRPO, {"hvp_subsample": 1.0}),  # exact Hessian-vector products, as recorded in docs/results.md
-    "anil_trpo": (MetaTRPO, {"adapt_layers": "head", "hvp_subsample": 1.0}),
+    # exact Hessian-vector products and the line-search factor (MetaTRPO's default then), as recorded in docs/results.md
+    "meta_trpo": (MetaTRPO, {"hvp_subsample": 1.0, "line_search_shrinking_factor": 0.5}),
+    "anil_trpo": (MetaTRPO, {"adapt_layers": "head", "hvp_subsample": 1.0, "line_search_shrinking_factor": 0.5}),
     "meta_ppo": (MetaPPO, {"learning_rate": 3e-4, "n_epochs": 5, "clip_range": 0.2}),
     "anil_ppo": (MetaPPO, {"adapt_layers": "head", "learning_rate": 3e-4, "n_epochs": 5, "clip_range": 0.2}),
 }

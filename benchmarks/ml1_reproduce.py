@@ -42,6 +42,7 @@ ROOT = pathlib.Path(__file__).resolve().parent
 DOCS = ROOT.parent / "docs"
 GOALS_SEED, EVAL_SEED, TASKS, EPISODES, HORIZON, TEST_GOALS = 0, 2017, 10, 10, 500, 20
 SETTING = {
+    "line_search_shrinking_factor": 0.5,  # what these runs were made with (MetaTRPO's default then, 0.8 now)
     "meta_batch_size": TASKS,
     "episodes_per_task": EPISODES,
     "inner_lr": 0.1,

@@ -39,8 +39,10 @@ ROOT = pathlib.Path(__file__).resolve().parent
 RESULTS = ROOT / "results" / "navigation"
 MODELS = ROOT / "models" / "navigation"
 ALGOS: dict[str, tuple[type, dict[str, Any]]] = {
-    "meta_trpo": (MetaTRPO, {}),
-    "anil_trpo": (MetaTRPO, {"adapt_layers": "head"}),
+    # 0.5: the line-search factor these runs were made with (MetaTRPO's default then); 0.8 is the default now
+    "meta_trpo": (MetaTRPO, {"line_search_shrinking_factor": 0.5}),
+    "anil_trpo": (MetaTRPO, {"adapt_layers": "head", "line_search_shrinking_factor": 0.5}),
+    "meta_trpo_ls08": (MetaTRPO, {"line_search_shrinking_factor": 0.8}),
     "meta_ppo": (MetaPPO, {"learning_rate": 3e-4, "n_epochs": 5, "clip_range": 0.2}),
 }
 SETTING = {

@@ -34,6 +34,7 @@ LABELS = {
     "meta_trpo": "MetaTRPO (MAML)",
     "anil_trpo": 'MetaTRPO, `adapt_layers="head"` (ANIL)',
     "meta_ppo": "MetaPPO (MAML, ProMP-like)",
+    "meta_trpo_ls08": "MetaTRPO (MAML), line_search_shrinking_factor=0.8",
 }
 PROTOCOLS = {
     "paper": "paper",

@@ -35,7 +35,10 @@ class MetaTRPO(MetaOnPolicyAlgorithm):
     :param target_kl: bound on the mean KL between the post-adaptation policies before and after the step
     :param cg_max_steps: conjugate-gradient iterations
     :param cg_damping: damping added to the Hessian-vector products
-    :param line_search_shrinking_factor: step shrink factor of the line search
+    :param line_search_shrinking_factor: step shrink factor of the line search. 0.8 is the factor of sb3-contrib's
+        TRPO and of rllab, which MAML's code ran on. The full step is sized by the quadratic KL model to land on
+        ``target_kl``, so it often overshoots a little and is rejected; 0.5 then halves it (the default before
+        0.1.0: every meta-iteration of the HalfCheetah runs in docs/results.md took a KL of ~0.003 of 0.01).
     :param line_search_max_iter: line-search steps
     :param hvp_subsample: fraction of the meta-batch's tasks whose episodes enter the Hessian-vector products
         (as TRPO sub-samples its Fisher-vector products; the gradient and the line search use every task).
@@ -68,7 +71,7 @@ class MetaTRPO(MetaOnPolicyAlgorithm):
         target_kl: float = 0.01,
         cg_max_steps: int = 10,
         cg_damping: float = 1e-5,
-        line_search_shrinking_factor: float = 0.5,
+        line_search_shrinking_factor: float = 0.8,
         line_search_max_iter: int = 15,
         hvp_subsample: float = 0.25,
         n_envs: int | None = None,
