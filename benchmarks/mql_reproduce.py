@@ -312,6 +312,7 @@ def report(args: argparse.Namespace) -> None:
         if not seeds:
             continue
         fig, (ax, ax_ess) = plt.subplots(1, 2, figsize=(10, 3.6))
+        per_seed: list[dict[str, float]] = []
         for seed in seeds:
             final = {key: np.mean(values) for v in VARIANTS for key, values in runs[(v, seed)][1][-1].items()
                      if key != "timesteps"}  # fmt: skip
@@ -320,6 +321,11 @@ def report(args: argparse.Namespace) -> None:
             def score(value: float, low: float = low, high: float = high) -> str:
                 return f"{(value - low) / (high - low):.2f}" if high > low else "n/a (oracle ≤ TD3)"
 
+            if high > low:
+                per_seed.append({key: final[key] for key in ("td3", "oracle", "TD3-context", "MQL")} | {
+                    "score TD3-context": (final["TD3-context"] - low) / (high - low),
+                    "score MQL": (final["MQL"] - low) / (high - low),
+                })  # fmt: skip
             walls = " / ".join(f"{runs[(v, seed)][0]['wall_time_s'] / 60:.0f}" for v in VARIANTS) + " min"
             context_run = runs[("context", seed)][0]
             met = "n/a" if high <= low else ("met" if (final["MQL"] - low) / (high - low) >= 0.5 else "not met")
@@ -342,6 +348,14 @@ def report(args: argparse.Namespace) -> None:
                         (line,) = ax_ess.plot(steps, values.mean(axis=1), style, ms=3, label=f"{key} (seed {seed})")
                         ax_ess.fill_between(steps, values.min(axis=1), values.max(axis=1), color=line.get_color(),
                                             alpha=0.12)  # fmt: skip
+        if len(per_seed) > 1:  # scores are per seed (each against its own anchors), then averaged
+            mean = {key: float(np.mean([row[key] for row in per_seed])) for key in per_seed[0]}
+            met = "met" if mean["score MQL"] >= 0.5 else "not met"
+            lines.append(
+                f"| {env_name} | mean of {len(per_seed)} seeds | | | {mean['td3']:.1f} | {mean['oracle']:.1f} "
+                f"| {mean['TD3-context']:.1f} | {mean['MQL']:.1f} | {mean['score TD3-context']:.2f} "
+                f"| {mean['score MQL']:.2f} | | ≥ 0.5: {met} | |"
+            )
         ax.set(xlabel="env steps (thousands)", ylabel="return on held-out tasks",
                title=f"{env_name}: mean and range over held-out tasks")  # fmt: skip
         ax_ess.set(xlabel="env steps (thousands)", ylabel="value", ylim=(0, 1.05),

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import pytest
@@ -10,6 +10,16 @@ import torch as th
 
 import sb3_meta
 from sb3_meta import MQL, MetaPPO, MetaTRPO
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _sb3_logdir(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
+    """SB3 makes a ``/tmp/SB3-<date>`` folder for every ``learn()`` with ``verbose`` > 0: keep them in pytest's tmp."""
+    mp = pytest.MonkeyPatch()
+    mp.setenv("SB3_LOGDIR", str(tmp_path_factory.mktemp("sb3_logs")))
+    yield
+    mp.undo()
+
 
 #: name -> (class, constructor keywords) for a model that trains in well under a second on Navigation2D
 TINY: dict[str, tuple[type, dict[str, Any]]] = {
