@@ -8,7 +8,7 @@ import pytest
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.vec_env import DummyVecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import sb3_meta
 from sb3_meta.common.callbacks import MetaEvalCallback
@@ -116,6 +116,29 @@ def test_history_windows_match_naive_reference(size, length):
     assert first_steps.any()
     assert not windows[first_steps, :-1].any()  # zero padding at an episode's start: nothing of the previous one
     np.testing.assert_array_equal(windows[first_steps, -1, :3], 0.0)  # a_{-1} = 0, r_{-1} = 0
+
+
+def test_history_windows_are_normalized_like_the_transitions():
+    obs_space, act_space = spaces.Box(-5, 5, (3,), np.float32), spaces.Box(-1, 1, (2,), np.float32)
+    buffer = ContextReplayBuffer(50, obs_space, act_space, "cpu", history_length=4)
+    rng = np.random.default_rng(1)
+    for step in range(30):
+        obs, next_obs = rng.normal(size=(2, 1, 3)).astype(np.float32)
+        buffer.add(obs, next_obs, rng.uniform(-1, 1, (1, 2)), rng.normal(size=1), np.array([step % 7 == 6]), [{}])
+    normalizer = VecNormalize(DummyVecEnv([lambda: gym.make("Pendulum-v1")]), gamma=0.9)
+    normalizer.observation_space = obs_space  # only its statistics are used
+    normalizer.obs_rms.mean, normalizer.obs_rms.var = np.array([1.0, -2.0, 0.5]), np.array([4.0, 0.25, 9.0])
+    normalizer.ret_rms.var = np.array(16.0)
+    positions, envs = np.arange(30), np.zeros(30, dtype=int)
+    raw, raw_next = buffer.histories(positions, envs)
+    normalized, normalized_next = buffer.histories(positions, envs, normalizer)
+    for window, reference in ((normalized, raw), (normalized_next, raw_next)):
+        padding = ~reference.any(axis=-1)  # elements before an episode's start stay zero
+        np.testing.assert_array_equal(window[padding], 0.0)
+        has_obs = ~padding & reference[..., 3:].any(axis=-1)
+        np.testing.assert_allclose(window[..., 3:][has_obs], normalizer.normalize_obs(reference[..., 3:][has_obs]), atol=1e-5)
+        np.testing.assert_allclose(window[..., 2], normalizer.normalize_reward(reference[..., 2]), atol=1e-6)
+        np.testing.assert_array_equal(window[..., :2], reference[..., :2])  # actions are not normalized
 
 
 def test_buffer_memory_does_not_grow_with_history_length():

@@ -179,32 +179,38 @@ class ContextReplayBuffer(ReplayBuffer):
     def histories(
         self, batch_inds: np.ndarray, env_indices: np.ndarray, env: VecNormalize | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
-        """History windows ``(B, H, F)`` ending at each transition's step and at the step after it."""
-        size, length = self.buffer_size, self.history_length
+        """History windows ``(B, H, F)`` ending at each transition's step and at the step after it.
+
+        Both are views of one ``(B, H + 1, F)`` array (the next window is the window shifted by one step);
+        rows are gathered with ``np.take`` on the flattened ``(position, env)`` axis.
+        """
+        size, length, n_envs = self.buffer_size, self.history_length, self.n_envs
+        batch_inds, env_indices = np.asarray(batch_inds, dtype=np.int64), np.asarray(env_indices, dtype=np.int64)
         steps = self.episode_steps[batch_inds, env_indices].astype(np.int64)
         if self.full:  # the oldest part of a window may have been overwritten: cut it there
             age = (self.pos - 1 - batch_inds) % size
             steps = np.minimum(steps, size - 1 - age)
         back = np.arange(length - 1, -1, -1)[None, :]  # element j looks back H-1-j steps
-        positions = (batch_inds[:, None] - back) % size
-        envs = env_indices[:, None]
-        has_obs = (back <= steps[:, None])[..., None]
-        has_previous = (back < steps[:, None])[..., None]
-        observations = self._normalize_obs(self.observations[positions, envs].reshape(*positions.shape, -1), env)
-        previous = (positions - 1) % size
-        actions = self.actions[previous, envs]
-        rewards = self._normalize_reward(self.rewards[previous, envs], env)[..., None]
-        window = np.concatenate([actions * has_previous, rewards * has_previous, observations * has_obs], axis=-1)
-        last = np.concatenate(
-            [
-                self.actions[batch_inds, env_indices],
-                self._normalize_reward(self.rewards[batch_inds, env_indices], env)[:, None],
-                self._normalize_obs(self.next_observations[batch_inds, env_indices].reshape(len(batch_inds), -1), env),
-            ],
-            axis=-1,
-        )
-        next_window = np.concatenate([window[:, 1:], last[:, None]], axis=1)
-        return window.astype(np.float32), next_window.astype(np.float32)
+        rows = ((batch_inds[:, None] - back) % size) * n_envs + env_indices[:, None]
+        previous = ((batch_inds[:, None] - back - 1) % size) * n_envs + env_indices[:, None]
+        last = batch_inds * n_envs + env_indices
+        observations = self.observations.reshape(size * n_envs, -1)
+        actions = self.actions.reshape(size * n_envs, -1)
+        rewards = self.rewards.reshape(size * n_envs)
+        action_dim = actions.shape[1]
+        # elements 0..H-1 are the window, element H is (a_t, r_t, s_{t+1}): the next window is elements 1..H
+        out = np.empty((len(batch_inds), length + 1, action_dim + 1 + observations.shape[1]), dtype=np.float32)
+        window = out[:, :length]
+        window[..., :action_dim] = np.take(actions, previous, axis=0)
+        window[..., action_dim] = self._normalize_reward(np.take(rewards, previous), env)
+        window[..., action_dim + 1 :] = self._normalize_obs(np.take(observations, rows, axis=0), env)
+        window[..., : action_dim + 1][back >= steps[:, None]] = 0.0  # no previous step in the episode
+        window[..., action_dim + 1 :][back > steps[:, None]] = 0.0  # before the episode's start
+        out[:, length, :action_dim] = np.take(actions, last, axis=0)
+        out[:, length, action_dim] = self._normalize_reward(np.take(rewards, last), env)
+        next_observations = self.next_observations.reshape(size * n_envs, -1)
+        out[:, length, action_dim + 1 :] = self._normalize_obs(np.take(next_observations, last, axis=0), env)
+        return window, out[:, 1:]
 
     def sample_recent_indices(self, n: int, task_ids: Any = None) -> tuple[np.ndarray, np.ndarray]:
         """``n`` (position, env) indices drawn from the per-task recent transitions, tasks weighted equally.
