@@ -313,6 +313,7 @@ def report(args: argparse.Namespace) -> None:
             continue
         fig, (ax, ax_ess) = plt.subplots(1, 2, figsize=(10, 3.6))
         per_seed: list[dict[str, float]] = []
+        curves: dict[str, list[tuple[int, np.ndarray, np.ndarray]]] = {}  # key -> (seed, steps, values) per seed
         for seed in seeds:
             final = {key: np.mean(values) for v in VARIANTS for key, values in runs[(v, seed)][1][-1].items()
                      if key != "timesteps"}  # fmt: skip
@@ -338,16 +339,22 @@ def report(args: argparse.Namespace) -> None:
             for variant in VARIANTS:
                 evaluations = runs[(variant, seed)][1]
                 steps = np.array([e["timesteps"] for e in evaluations]) / 1e3
-                for key in [k for k in evaluations[0] if k in LABELS]:
-                    values = np.array([e[key] for e in evaluations])
-                    (line,) = ax.plot(steps, values.mean(axis=1), "o-", ms=3, label=f"{LABELS[key]} (seed {seed})")
-                    ax.fill_between(steps, values.min(axis=1), values.max(axis=1), color=line.get_color(), alpha=0.12)
-                if variant == "context":
-                    for key, style in (("ess", "o-"), ("lambda", "s--")):
-                        values = np.array([e[key] for e in evaluations])
-                        (line,) = ax_ess.plot(steps, values.mean(axis=1), style, ms=3, label=f"{key} (seed {seed})")
-                        ax_ess.fill_between(steps, values.min(axis=1), values.max(axis=1), color=line.get_color(),
-                                            alpha=0.12)  # fmt: skip
+                keys = [k for k in evaluations[0] if k in LABELS] + (["ess", "lambda"] if variant == "context" else [])
+                for key in keys:
+                    curves.setdefault(key, []).append((seed, steps, np.array([e[key] for e in evaluations])))
+        for key, per in curves.items():
+            axis, style = (ax_ess, "s--" if key == "lambda" else "o-") if key in ("ess", "lambda") else (ax, "o-")
+            name = LABELS.get(key, key)
+            if len(per) == 1:  # one seed: mean and range over the held-out tasks
+                seed, steps, values = per[0]
+                mean, low, high, label = values.mean(axis=1), values.min(axis=1), values.max(axis=1), f"{name} (seed {seed})"
+            else:  # mean over seeds of the held-out mean, and the range over seeds
+                n = min(len(steps) for _, steps, _ in per)
+                steps = per[0][1][:n]
+                means = np.stack([values[:n].mean(axis=1) for _, _, values in per])
+                mean, low, high, label = means.mean(axis=0), means.min(axis=0), means.max(axis=0), f"{name} ({len(per)} seeds)"
+            (line,) = axis.plot(steps, mean, style, ms=3, label=label)
+            axis.fill_between(steps, low, high, color=line.get_color(), alpha=0.12)
         if len(per_seed) > 1:  # scores are per seed (each against its own anchors), then averaged
             mean = {key: float(np.mean([row[key] for row in per_seed])) for key in per_seed[0]}
             met = "met" if mean["score MQL"] >= 0.5 else "not met"
@@ -356,8 +363,8 @@ def report(args: argparse.Namespace) -> None:
                 f"| {mean['TD3-context']:.1f} | {mean['MQL']:.1f} | {mean['score TD3-context']:.2f} "
                 f"| {mean['score MQL']:.2f} | | ≥ 0.5: {met} | |"
             )
-        ax.set(xlabel="env steps (thousands)", ylabel="return on held-out tasks",
-               title=f"{env_name}: mean and range over held-out tasks")  # fmt: skip
+        spread = "mean and range over held-out tasks" if len(seeds) == 1 else f"mean of {len(seeds)} seeds, seed range"
+        ax.set(xlabel="env steps (thousands)", ylabel="return on held-out tasks", title=f"{env_name}: {spread}")
         ax_ess.set(xlabel="env steps (thousands)", ylabel="value", ylim=(0, 1.05),
                    title="MQL adaptation: ESS and λ = 1 − ESS")  # fmt: skip
         for axis in (ax, ax_ess):
