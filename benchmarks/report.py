@@ -36,6 +36,8 @@ LABELS = {
     "meta_ppo": "MetaPPO (MAML, ProMP-like)",
     "meta_trpo_ls08": "MetaTRPO (MAML), line_search_shrinking_factor=0.8",
 }
+#: the algorithms of the README's headline rows (variant runs such as ``meta_trpo_ls08`` stay in docs/results.md)
+README_ALGOS = ("meta_trpo", "anil_trpo", "meta_ppo")
 PROTOCOLS = {
     "paper": "paper",
     "episodes": "episodes",
@@ -333,7 +335,7 @@ def _ml1_rows(link: str) -> list[str]:
         for run, evaluation in _folders(env_name):
             after = {row["steps"]: row["success_mean"] for row in evaluation["summary"]}[1]
             by_algo[run["algo"]].append((run, after, evaluation["metaworld"]["mean_success_rate"]))
-        for algo in [a for a in LABELS if a in by_algo]:
+        for algo in [a for a in README_ALGOS if a in by_algo]:
             runs = by_algo[algo]
             steps = np.mean([run["env_steps"] for run, _, _ in runs])
             paper = "≥ 0.9 (target)" if task == "reach-v3" else "1.00 after 3,000 iterations (thesis)"
@@ -361,7 +363,7 @@ def readme_section() -> str:
     for run in load_runs():
         if run["eval"] and not run["exact"]:
             groups[run["algo"]].append(run)
-    for algo in [a for a in LABELS if a in groups]:
+    for algo in [a for a in README_ALGOS if a in groups]:
         runs = groups[algo]
         values = [_row(r["eval"]["paper"], "return_mean")[2] for r in runs]
         lines.append(
@@ -374,7 +376,7 @@ def readme_section() -> str:
         for run, evaluation in _folders(env_name):
             after = {row["steps"]: row["return_mean"] for row in evaluation["summary"]}[1]
             by_algo[run["algo"]].append((run, after))
-        for algo in [a for a in LABELS if a in by_algo]:
+        for algo in [a for a in README_ALGOS if a in by_algo]:
             values = [after for _, after in by_algo[algo]]
             paper = CHEETAH_PAPER[env_name][algo]
             steps = np.mean([run["env_steps"] for run, _ in by_algo[algo]])
