@@ -63,7 +63,12 @@ READING: dict[str, str] = {
         "(seed 0) and 15 (seed 1) and stays at about 0.9-1.0 from there, while the success before the step wanders "
         "between 0.1 and 0.6: the meta-policy moves towards the region of the goals and the one step, on 10 "
         "episodes, points it at the goal, which is what MAML is meant to learn. Reach is the easy ML1 task; seed 0 "
-        "used about 1/340 of the budget of the thesis' 3,000 iterations of 800k env steps."
+        "used about 1/340 of the budget of the thesis' 3,000 iterations of 800k env steps. ANIL (only the output "
+        "layer adapted), seed 0 for 30 iterations (3M env steps, 29 min beside another run): 0.20 before and 0.885 "
+        "after one step on the held-out goals, just short of 0.9 in our protocol, and 1.00 in MetaWorld's. Its "
+        "training-batch success after one step first reached 0.9 at iteration 11 like MAML's but stayed noisier "
+        "(0.74-0.94 over the last 10 iterations, against MAML's 0.9-1.0). One seed at 3M steps does not tell whether "
+        "adapting the head alone caps it here or more iterations would close the gap; that run did not fit."
     ),
     "ml1_push": (
         "Reading: one seed of MAML, 36 meta-iterations (3.6M env steps, 57 min beside another run), 1.2% of the "
