@@ -63,6 +63,11 @@ def load_runs() -> list[dict[str, Any]]:
             key: np.array([float(r[key]) for r in rows])
             for key in ("meta/pre_adaptation_return", "meta/post_adaptation_return", "time/iteration_s")
         }
+        optional = {"kl": ("train/kl_divergence_loss", "train/kl"), "line_search_steps": ("train/line_search_steps",)}
+        for key, names in optional.items():
+            name = next((n for n in names if rows and n in rows[0]), None)  # older runs logged "train/kl"
+            if name is not None:
+                run["curve"][key] = np.array([float(r[name]) for r in rows if r[name] != ""])
         eval_file = folder / "eval.json"
         run["eval"] = json.loads(eval_file.read_text()) if eval_file.exists() else None
         runs.append(run)
@@ -274,6 +279,24 @@ def navigation_section(runs: list[dict[str, Any]]) -> str:
             f"median time per iteration {exact_time:.1f} s vs {sub_time:.1f} s ({exact_time / sub_time:.1f}x).",
             "",
             f"![exact vs sub-sampled HVPs]({pathlib.Path(image).relative_to('docs')})",
+        ]
+    factor = next((r for r in main_runs if r["algo"] == "meta_trpo_ls08" and r["eval"]), None)
+    reference = next((r for r in main_runs if factor and r["algo"] == "meta_trpo" and r["seed"] == factor["seed"]), None)
+    if factor and reference and reference["eval"]:
+        n = min(len(factor["curve"]["meta/post_adaptation_return"]), len(reference["curve"]["meta/post_adaptation_return"]))
+
+        def summary(run: dict[str, Any]) -> str:
+            curve = run["curve"]
+            selected = _row(run["eval"]["paper_selected_step_sizes"], "return_mean")[2]
+            post = curve["meta/post_adaptation_return"][n - 50 : n].mean()
+            return (f"{curve['line_search_steps'][:n].mean():.1f} line-search steps and KL {curve['kl'][:n].mean():.4f} "
+                    f"per iteration, training-batch return after 1 step {post:.2f} over iterations {n - 49}-{n}, "
+                    f"{selected:.2f} after 2 steps (paper protocol, selected step sizes)")  # fmt: skip
+
+        lines += [
+            "",
+            f"**Line-search factor 0.8 against 0.5** (MetaTRPO, seed {factor['seed']}, {n} iterations each; 0.8 is "
+            f"MetaTRPO's default since these runs): 0.8: {summary(factor)}; 0.5: {summary(reference)}.",
         ]
     return "\n".join(lines)
 
