@@ -8,6 +8,8 @@ HalfCheetahDir), 170 / 363 (ANIL paper's MAML / ANIL); HalfCheetahVel -139 / -12
     python benchmarks/cheetah_reproduce.py train --env cheetah_dir --algo meta_trpo --seed 0 --iterations 63
     python benchmarks/cheetah_reproduce.py evaluate        # every trained model, 0/1/2 steps on the test tasks
     python benchmarks/cheetah_reproduce.py report          # table + curves into docs/results.md and docs/img
+    # return after one step of one model for several test-time step sizes and episode counts
+    python benchmarks/cheetah_reproduce.py step-sizes --env cheetah_vel --run meta_trpo_seed0
 
 Files: ``benchmarks/results/<env>/<algo>_seed<k>/`` (``progress.csv``, ``run.json``, ``eval.json``) and the model
 ``benchmarks/models/<env>/<algo>_seed<k>.zip``.
@@ -95,7 +97,13 @@ READING = {
         "TRPO's factor, the one MAML's own code used) for 30 iterations: the 0.8 step is accepted every time (KL 0.0074"
         " on average), and the training-batch return over iterations 21-30 is -191 against -205 with 0.5, about 10 "
         "iterations ahead; but its adaptation gain collapses as fast (+1.2 over iterations 21-30, -2.1 on the held-out "
-        "velocities). A larger step makes the meta-policy learn faster; it does not by itself make the step adapt."
+        "velocities). A larger step makes the meta-policy learn faster; it does not by itself make the step adapt. The "
+        "step-size tables above (seed 0 of MAML and ANIL, 10 held-out velocities) ask why the gain is small: a "
+        "test-time step of 0.05-0.1 is the best (+5 to +9 with 20 episodes, +7 to +14 with 80), and 0.2 or more makes "
+        "the return worse (by up to 70). So neither the step size nor the noise of a 20-episode gradient is what holds "
+        "the gain back; the one-step gradient of these meta-policies does not yet change the speed much. Their action "
+        "noise is also still large: the policies' standard deviations are 0.5-0.9 per joint after 20M steps (1.0 at the"
+        " start, on actions in [-1, 1]), which limits how closely any of them can track a velocity."
     ),
     "cheetah_vel_0_3": (
         "Reading: target velocities U[0, 3] (ProMP's and PEARL's range, the env's default), a range for which neither "
@@ -227,6 +235,55 @@ def evaluate(args: argparse.Namespace) -> None:
         env.close()
 
 
+def step_sizes(args: argparse.Namespace) -> None:
+    """Test-time sensitivity of one trained model: return after one step for several step sizes and episode counts.
+
+    Tells whether a small adaptation gain is the step size (a larger or smaller one would do better), gradient noise
+    (more episodes would), or the meta-policy itself (neither does). Written to ``<run>/step_sizes.json``.
+    """
+    spec, folder = ENVS[args.env], ROOT / "results" / args.env / args.run
+    model = MetaTRPO.load(ROOT / "models" / args.env / f"{args.run}.zip", device="cpu")
+    rows = []
+    for episodes in args.episodes:
+        env = spec["make"](n_envs=args.tasks, seed=EVAL_SEED, split="test")
+        tasks = env.sample_tasks(args.tasks, split="test", seed=EVAL_SEED, replace=spec["test_tasks"] == 2)
+        for inner_lr in args.inner_lr:
+            th.manual_seed(EVAL_SEED)
+            result = evaluate_adaptation(model, env, tasks=tasks, adapt_steps=(0, 1), episodes_per_task=episodes,
+                                         inner_lr=inner_lr)  # fmt: skip
+            rows.append({"episodes": episodes, "inner_lr": inner_lr, "before": result.mean_return(0),
+                         "after": result.mean_return(1)})  # fmt: skip
+            print(f"{args.run}: {episodes} episodes, step {inner_lr:g}: {rows[-1]['before']:.1f} -> "
+                  f"{rows[-1]['after']:.1f}", flush=True)  # fmt: skip
+        env.close()
+    payload = {"tasks": args.tasks, "rows": rows, "date": datetime.date.today().isoformat(), "policy_std": policy_std(model),
+               "command": f"python benchmarks/cheetah_reproduce.py step-sizes --env {args.env} --run {args.run} "
+               f"--tasks {args.tasks} --inner-lr {' '.join(map(str, args.inner_lr))} "
+               f"--episodes {' '.join(map(str, args.episodes))}"}  # fmt: skip
+    atomic_write_text(folder / "step_sizes.json", json.dumps(payload, indent=2))
+
+
+def policy_std(model: MetaTRPO) -> list[float]:
+    """The meta-policy's action standard deviation per action dimension (state-independent Gaussian)."""
+    return model.policy.log_std.detach().exp().tolist()  # type: ignore[operator]
+
+
+def _step_size_lines(results_dir: pathlib.Path) -> list[str]:
+    """The report's table of every ``step_sizes.json`` under ``results_dir``."""
+    lines = []
+    for file in sorted(results_dir.glob("*/step_sizes.json")):
+        data = json.loads(file.read_text())
+        lines += ["", f"Test-time step sizes of `{file.parent.name}` on {data['tasks']} held-out tasks "
+                  f"(`{data['command']}`, {data['date']}); the meta-policy's action standard deviation per joint: "
+                  f"{', '.join(f'{v:.2f}' for v in data['policy_std'])}:", "",
+                  "| episodes per task | step size | before | after 1 step | gain |",
+                  "| --- | --- | --- | --- | --- |"]  # fmt: skip
+        for row in data["rows"]:
+            lines.append(f"| {row['episodes']} | {row['inner_lr']:g} | {row['before']:.1f} | {row['after']:.1f} "
+                         f"| {row['after'] - row['before']:+.1f} |")  # fmt: skip
+    return lines
+
+
 def report(args: argparse.Namespace) -> None:
     import matplotlib.pyplot as plt
     import pandas as pd
@@ -304,6 +361,7 @@ def report(args: argparse.Namespace) -> None:
             save_figure(fig, image)
             lines += ["", f"![{env_name} curves](img/{image.name})"]
         plt.close(fig)
+        lines += _step_size_lines(results_dir)
         lines += ["", READING.get(env_name, ""), ""]
     print(write_results_section(lines, "cheetah"))
 
@@ -331,6 +389,13 @@ def run_commands(
     eval_parser = commands.add_parser("evaluate")
     eval_parser.add_argument("--force", action="store_true")
     commands.add_parser("report")
+    if "step-sizes" in commands_:
+        sizes_parser = commands.add_parser("step-sizes", help="return after one step for several step sizes")
+        sizes_parser.add_argument("--env", choices=envs, default=envs[0])
+        sizes_parser.add_argument("--run", required=True, help="a run folder's name, e.g. meta_trpo_seed0")
+        sizes_parser.add_argument("--tasks", type=int, default=10)
+        sizes_parser.add_argument("--inner-lr", type=float, nargs="+", default=[0.05, 0.1, 0.2, 0.4])
+        sizes_parser.add_argument("--episodes", type=int, nargs="+", default=[20, 80])
     args = parser.parse_args()
     th.set_num_threads(args.num_threads)
     np.set_printoptions(precision=3)
@@ -338,7 +403,8 @@ def run_commands(
 
 
 def main() -> None:
-    run_commands(__doc__ or "", list(ENVS), 63, {"train": train, "evaluate": evaluate, "report": report},
+    commands = {"train": train, "evaluate": evaluate, "report": report, "step-sizes": step_sizes}
+    run_commands(__doc__ or "", list(ENVS), 63, commands,
                  lambda p: p.add_argument("--update-threads", type=int, default=None))  # fmt: skip
 
 
