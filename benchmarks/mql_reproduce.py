@@ -82,17 +82,18 @@ EVAL_SEED = 2020
 #: the reading of each env's result (prose; the numbers above it are generated)
 READING: dict[str, str] = {
     "cheetah_dir": (
-        "Reading: one seed, 200k env steps per model, on held-out runs of both directions (each twice). Plain TD3 "
-        "cannot tell the directions apart and learns to stand still (-4.8); the oracle, which sees the direction, "
-        "reaches 633 and is still rising; TD3-context matches it (634, score 1.00) and MQL's adaptation adds about "
-        "30 on top (665, score 1.05), so the ≥ 0.5 target and the 0.8 stretch are met on this run. Two cautions: the "
-        "upper anchor is under-trained at this budget (a score near or above 1 says the anchor, not MQL, is the "
-        "limit), and both context models run forward much better than backward (about 860-950 against 390-400 at "
-        "the end) where the oracle is more even (570-700), which the means hide. "
-        "ESS stays near 0.4-0.5 on these tasks (λ 0.5-0.6): the held-out directions "
-        "are the train directions, so the new episode looks like meta-training data, as it should. A second seed and "
-        "HalfCheetahVel did not fit in this session; the context model is the long pole (67 min against 15 for each "
-        "TD3 anchor, the GRU's cost, see the timing section above)."
+        "Reading: two seeds, 200k env steps per model, on held-out runs of both directions (each twice). Plain TD3 "
+        "cannot tell the directions apart and learns to stand still (-4.8 and -3.0); the oracle, which sees the "
+        "direction, reaches 633 and 756 and is still rising. TD3-context matches or beats it (scores 1.00 and 1.04) and"
+        " MQL's adaptation adds 30 on top (1.05 and 1.08; 1.07 on average), so the ≥ 0.5 target and the 0.8 stretch are"
+        " met on both seeds. Two cautions: the upper anchor is under-trained at this budget (a score near or above 1 "
+        "says the anchor, not MQL, is the limit), and on both seeds the context models run forward much better than "
+        "backward (about 860-1140 against 390-460 before adaptation) where the oracle is more even (570-800), which the"
+        " means hide. On seed 1 the adaptation helped the backward runs (about +90) and cost the forward ones a little "
+        "(about -40); on seed 0 it helped all four by 3 to 66. ESS stays near 0.4-0.55 on these tasks (λ 0.45-0.6): the "
+        "held-out directions are the train directions, so the new episode looks like meta-training data, as it should. "
+        "The context model is the long pole (67-68 min against 15-18 for each TD3 anchor, the GRU's cost, see the "
+        "timing section above)."
     ),
 }
 
