@@ -23,7 +23,11 @@ import torch as th
 import sb3_meta
 from sb3_meta.maml import MetaPPO, MetaTRPO
 
-ALGOS = {"meta_trpo": (MetaTRPO, {}), "meta_ppo": (MetaPPO, {"learning_rate": 3e-4, "n_epochs": 5})}
+# line-search factor 0.5: the default when benchmarks/results/architecture was recorded
+ALGOS = {
+    "meta_trpo": (MetaTRPO, {"line_search_shrinking_factor": 0.5}),
+    "meta_ppo": (MetaPPO, {"learning_rate": 3e-4, "n_epochs": 5}),
+}
 KEYS = ("meta/pre_adaptation_return", "meta/post_adaptation_return", "time/sampling_s", "time/update_s", "time/iteration_s")
 
 

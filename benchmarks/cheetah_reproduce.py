@@ -245,9 +245,9 @@ def step_sizes(args: argparse.Namespace) -> None:
     model = MetaTRPO.load(ROOT / "models" / args.env / f"{args.run}.zip", device="cpu")
     rows = []
     for episodes in args.episodes:
-        env = spec["make"](n_envs=args.tasks, seed=EVAL_SEED, split="test")
-        tasks = env.sample_tasks(args.tasks, split="test", seed=EVAL_SEED, replace=spec["test_tasks"] == 2)
-        for inner_lr in args.inner_lr:
+        for inner_lr in args.inner_lr:  # a fresh env and torch seed per row: every row starts from the same episodes
+            env = spec["make"](n_envs=args.tasks, seed=EVAL_SEED, split="test")
+            tasks = env.sample_tasks(args.tasks, split="test", seed=EVAL_SEED, replace=spec["test_tasks"] == 2)
             th.manual_seed(EVAL_SEED)
             result = evaluate_adaptation(model, env, tasks=tasks, adapt_steps=(0, 1), episodes_per_task=episodes,
                                          inner_lr=inner_lr)  # fmt: skip
@@ -255,7 +255,7 @@ def step_sizes(args: argparse.Namespace) -> None:
                          "after": result.mean_return(1)})  # fmt: skip
             print(f"{args.run}: {episodes} episodes, step {inner_lr:g}: {rows[-1]['before']:.1f} -> "
                   f"{rows[-1]['after']:.1f}", flush=True)  # fmt: skip
-        env.close()
+            env.close()
     payload = {"tasks": args.tasks, "rows": rows, "date": datetime.date.today().isoformat(), "policy_std": policy_std(model),
                "command": f"python benchmarks/cheetah_reproduce.py step-sizes --env {args.env} --run {args.run} "
                f"--tasks {args.tasks} --inner-lr {' '.join(map(str, args.inner_lr))} "

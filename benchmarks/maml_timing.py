@@ -21,9 +21,12 @@ import sb3_meta
 from sb3_meta.maml import MetaPPO, MetaTRPO
 
 ALGOS = {
-    "meta_trpo": (MetaTRPO, {"hvp_subsample": 1.0}),  # exact Hessian-vector products, as recorded in docs/results.md
-    "meta_trpo_hvp25": (MetaTRPO, {"hvp_subsample": 0.25}),  # Hessian-vector products on a quarter of the tasks
-    "anil_trpo": (MetaTRPO, {"adapt_layers": "head", "hvp_subsample": 1.0}),
+    # exact Hessian-vector products, as recorded in docs/results.md; line-search factor 0.5, the default of those
+    # timings (the number of line-search passes is part of the update time)
+    "meta_trpo": (MetaTRPO, {"hvp_subsample": 1.0, "line_search_shrinking_factor": 0.5}),
+    # Hessian-vector products on a quarter of the tasks
+    "meta_trpo_hvp25": (MetaTRPO, {"hvp_subsample": 0.25, "line_search_shrinking_factor": 0.5}),
+    "anil_trpo": (MetaTRPO, {"adapt_layers": "head", "hvp_subsample": 1.0, "line_search_shrinking_factor": 0.5}),
     "meta_ppo": (MetaPPO, {"n_epochs": 5}),
     "anil_ppo": (MetaPPO, {"adapt_layers": "head", "n_epochs": 5}),
 }

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import functools
 import json
 import os
 import pathlib
@@ -349,10 +350,9 @@ def report(args: argparse.Namespace) -> None:
             if len(per) == 1:  # one seed: mean and range over the held-out tasks
                 seed, steps, values = per[0]
                 mean, low, high, label = values.mean(axis=1), values.min(axis=1), values.max(axis=1), f"{name} (seed {seed})"
-            else:  # mean over seeds of the held-out mean, and the range over seeds
-                n = min(len(steps) for _, steps, _ in per)
-                steps = per[0][1][:n]
-                means = np.stack([values[:n].mean(axis=1) for _, _, values in per])
+            else:  # mean over seeds of the held-out mean, and the range over seeds, at the steps every seed evaluated
+                steps = functools.reduce(np.intersect1d, [steps for _, steps, _ in per])
+                means = np.stack([values[np.isin(seed_steps, steps)].mean(axis=1) for _, seed_steps, values in per])
                 mean, low, high, label = means.mean(axis=0), means.min(axis=0), means.max(axis=0), f"{name} ({len(per)} seeds)"
             (line,) = axis.plot(steps, mean, style, ms=3, label=label)
             axis.fill_between(steps, low, high, color=line.get_color(), alpha=0.12)

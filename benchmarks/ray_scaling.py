@@ -47,6 +47,7 @@ def steps_per_second(env, n_steps: int) -> float:
 
 def iteration_times(env, meta_batch_size: int, episodes: int) -> dict[str, float]:
     model = MetaTRPO("MlpPolicy", env, meta_batch_size=meta_batch_size, episodes_per_task=episodes, seed=0,
+                     line_search_shrinking_factor=0.5,  # the default when results/ray was recorded
                      policy_kwargs={"net_arch": [100, 100], "activation_fn": th.nn.ReLU})  # fmt: skip
     model.learn(1, log_interval=None)
     values = model.logger.name_to_value

@@ -288,9 +288,9 @@ def navigation_section(runs: list[dict[str, Any]]) -> str:
         def summary(run: dict[str, Any]) -> str:
             curve = run["curve"]
             selected = _row(run["eval"]["paper_selected_step_sizes"], "return_mean")[2]
-            post = curve["meta/post_adaptation_return"][n - 50 : n].mean()
+            post = curve["meta/post_adaptation_return"][max(0, n - 50) : n].mean()
             return (f"{curve['line_search_steps'][:n].mean():.1f} line-search steps and KL {curve['kl'][:n].mean():.4f} "
-                    f"per iteration, training-batch return after 1 step {post:.2f} over iterations {n - 49}-{n}, "
+                    f"per iteration, training-batch return after 1 step {post:.2f} over iterations {max(1, n - 49)}-{n}, "
                     f"{selected:.2f} after 2 steps (paper protocol, selected step sizes)")  # fmt: skip
 
         lines += [
