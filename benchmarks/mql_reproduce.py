@@ -358,9 +358,11 @@ def report(args: argparse.Namespace) -> None:
             axis.fill_between(steps, low, high, color=line.get_color(), alpha=0.12)
         if len(per_seed) > 1:  # scores are per seed (each against its own anchors), then averaged
             mean = {key: float(np.mean([row[key] for row in per_seed])) for key in per_seed[0]}
+            left_out = len(seeds) - len(per_seed)
+            excluded = f" ({left_out} left out: oracle ≤ TD3, no score)" if left_out else ""
             met = "met" if mean["score MQL"] >= 0.5 else "not met"
             lines.append(
-                f"| {env_name} | mean of {len(per_seed)} seeds | | | {mean['td3']:.1f} | {mean['oracle']:.1f} "
+                f"| {env_name} | mean of {len(per_seed)} seeds{excluded} | | | {mean['td3']:.1f} | {mean['oracle']:.1f} "
                 f"| {mean['TD3-context']:.1f} | {mean['MQL']:.1f} | {mean['score TD3-context']:.2f} "
                 f"| {mean['score MQL']:.2f} | | ≥ 0.5: {met} | |"
             )
