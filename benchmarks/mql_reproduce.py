@@ -82,6 +82,16 @@ LABELS = {"td3": "TD3 (no context)", "oracle": "oracle TD3", "TD3-context": "TD3
 EVAL_SEED = 2020
 #: the reading of each env's result (prose; the numbers above it are generated)
 READING: dict[str, str] = {
+    "cheetah_vel": (
+        "Reading: one seed, 200k env steps per model, on 6 held-out target velocities (U[0, 3], the env's default "
+        "range; 100 train velocities). Plain TD3 runs at one average speed (-244.8); the oracle reaches -60.0. "
+        "TD3-context scores 0.73 (-110.1) and MQL 0.73 (-109.0): the ≥ 0.5 target is met on this seed, the 0.8 stretch "
+        "is not. Here the context does the work and MQL's adaptation adds almost nothing at the end (+1.1; it added +23"
+        " and +46 at 80k and 120k steps): the ESS is low (0.08-0.30, λ 0.70-0.92) because a new velocity's episode "
+        "looks unlike the meta-training data, so the proximal term keeps the adapted model close to the meta-trained "
+        "one, which is what λ = 1 − ESS is meant to do. The context models are worst at the fastest targets (-186 and"
+        " -138 at 2.74 and 2.44, against -99 and -83 for the oracle). A second seed did not fit in this session."
+    ),
     "cheetah_dir": (
         "Reading: two seeds, 200k env steps per model, on held-out runs of both directions (each twice). Plain TD3 "
         "cannot tell the directions apart and learns to stand still (-4.8 and -3.0); the oracle, which sees the "
