@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 import torch as th
-from report import LABELS, draw_seed_curves, write_results_section  # benchmarks/report.py
+from report import LABELS, draw_seed_curves, paper_algo, write_results_section  # benchmarks/report.py
 from stable_baselines3.common.logger import configure
 
 import sb3_meta
@@ -47,6 +47,11 @@ ALGOS: dict[str, dict[str, Any]] = {
     "meta_trpo_ls08": {"line_search_shrinking_factor": 0.8},
     "anil_trpo_ls08": {"adapt_layers": "head", "line_search_shrinking_factor": 0.8},
 }
+#: runs that go on from another run's final model (same env and seed) for ``--iterations`` more meta-iterations
+CONTINUES = {"meta_trpo_ls08_cont": "meta_trpo_ls08", "anil_trpo_ls08_cont": "anil_trpo_ls08"}
+ALGOS.update({name: ALGOS[base] for name, base in CONTINUES.items()})
+#: a continuation's env seed is the run's seed plus this, so that it does not replay its base run's episodes
+CONTINUATION_SEED_OFFSET = 1000
 SETTING = {
     "line_search_shrinking_factor": 0.5,  # what these runs were made with (MetaTRPO's default then, 0.8 now)
     "meta_batch_size": 40,
@@ -143,6 +148,7 @@ def train_run(
     steps_per_iteration: int,
     settings: dict[str, Any],
     extra: dict[str, Any] | None = None,
+    continues: str | None = None,
     **model_kwargs: Any,
 ) -> dict[str, Any]:
     """Train one MetaTRPO run of ``args`` (``env``, ``algo``, ``seed``, ``iterations``, ``force``) and keep its files.
@@ -155,6 +161,9 @@ def train_run(
     :param make_env: builds the training env (called after the ``--force`` check)
     :param settings: MetaTRPO's keyword arguments, recorded in ``run.json``
     :param extra: more fields for ``run.json``
+    :param continues: the algorithm of a finished run of the same env and seed to go on from: its final model is
+        trained ``iterations`` more, the new ``progress.csv`` starts with its rows, and ``run.json`` counts its
+        iterations, env steps and wall time in the totals
     :param model_kwargs: MetaTRPO keyword arguments that are not part of the setting (threads)
     """  # fmt: skip
     name = f"{args.algo}_seed{args.seed}"
@@ -163,15 +172,28 @@ def train_run(
         raise SystemExit(f"{folder} already holds a run: pass --force to replace it, or choose another --seed.")
     folder.mkdir(parents=True, exist_ok=True)
     model_file.parent.mkdir(parents=True, exist_ok=True)
+    base: dict[str, Any] = {"iterations": 0, "train_time_s": 0.0}
+    if continues is not None:
+        base_folder = ROOT / "results" / args.env / f"{continues}_seed{args.seed}"
+        if not (base_folder / "run.json").exists():
+            raise SystemExit(f"{base_folder} holds no run to continue: train --algo {continues} first.")
+        base = json.loads((base_folder / "run.json").read_text())
+        if base["status"] != "done" or base["settings"] != {k: (str(v) if k == "policy_kwargs" else v)
+                                                            for k, v in settings.items()}:  # fmt: skip
+            raise SystemExit(f"{base_folder}: not finished, or trained with other settings than {args.algo}'s.")
     env = make_env()
-    model = MetaTRPO("MlpPolicy", env, seed=args.seed, **settings, **model_kwargs)
+    if continues is None:
+        model = MetaTRPO("MlpPolicy", env, seed=args.seed, **settings, **model_kwargs)
+    else:
+        model = MetaTRPO.load(ROOT.parent / base["model"], env=env, device="cpu", **model_kwargs)
+        model.set_random_seed(args.seed + CONTINUATION_SEED_OFFSET)
     model.set_logger(configure(str(folder), ["csv"]))
     record: dict[str, Any] = {
         "benchmark": args.env,
         **(extra or {}),
         "algo": args.algo,
         "seed": args.seed,
-        "iterations": args.iterations,
+        "iterations": base["iterations"] + args.iterations,
         "settings": {k: (str(v) if k == "policy_kwargs" else v) for k, v in settings.items()},
         "command": f"python benchmarks/{script} train --env {args.env} --algo {args.algo} --seed {args.seed} "
         f"--iterations {args.iterations}",
@@ -179,27 +201,44 @@ def train_run(
         "started": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "status": "running",
     }
+    if continues is not None:
+        record.update(continues=f"{continues}_seed{args.seed}", continues_command=base["command"],
+                      continues_started=base["started"], env_seed=args.seed + CONTINUATION_SEED_OFFSET)  # fmt: skip
     atomic_write_text(folder / "run.json", json.dumps(record, indent=2))
     start = time.perf_counter()
-    model.learn(args.iterations * steps_per_iteration)
+    model.learn(args.iterations * steps_per_iteration, reset_num_timesteps=continues is None)
     model.save(model_file)
+    if continues is not None:
+        _prepend_progress(base_folder / "progress.csv", folder / "progress.csv")
     record.update(
         status="done",
         finished=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        train_time_s=time.perf_counter() - start,
+        train_time_s=base["train_time_s"] + time.perf_counter() - start,
         env_steps=model.num_timesteps,
         model=str(model_file.relative_to(ROOT.parent)),
     )
     atomic_write_text(folder / "run.json", json.dumps(record, indent=2))
     env.close()
-    print(f"{args.env}/{name}: {args.iterations} iterations in {record['train_time_s']:.0f} s")
+    print(f"{args.env}/{name}: {args.iterations} iterations in {time.perf_counter() - start:.0f} s")
     return record
 
 
+def _prepend_progress(base_file: pathlib.Path, file: pathlib.Path) -> None:
+    """Put the rows of ``base_file`` (a continued run's log) in front of ``file``'s, which number their iterations
+    from 1 again."""  # fmt: skip
+    import pandas as pd
+
+    base, new = pd.read_csv(base_file), pd.read_csv(file)
+    new["time/iterations"] += base["time/iterations"].max()
+    atomic_write_text(file, pd.concat([base, new], ignore_index=True).to_csv(index=False))
+
+
 def train(args: argparse.Namespace) -> None:
-    make = functools.partial(ENVS[args.env]["make"], n_envs=40, seed=args.seed)  # one sub-env per task
+    continues = CONTINUES.get(args.algo)
+    seed = args.seed + (CONTINUATION_SEED_OFFSET if continues else 0)
+    make = functools.partial(ENVS[args.env]["make"], n_envs=40, seed=seed)  # one sub-env per task
     train_run(args, "cheetah_reproduce.py", make, STEPS_PER_ITERATION, {**SETTING, **ALGOS[args.algo]},
-              update_threads=args.update_threads)  # fmt: skip
+              continues=continues, update_threads=args.update_threads)  # fmt: skip
 
 
 def models_to_evaluate(env_name: str, force: bool) -> Iterator[tuple[pathlib.Path, MetaTRPO]]:
@@ -332,7 +371,7 @@ def report(args: argparse.Namespace) -> None:
             if not eval_file.exists():
                 continue
             rows = {row["steps"]: row for row in json.loads(eval_file.read_text())["summary"]}
-            paper, source = spec["paper"][run["algo"].removesuffix("_ls08")]
+            paper, source = spec["paper"][paper_algo(run["algo"])]
             after = rows[1]["return_mean"]
             finals.setdefault(run["algo"], []).append(after)
             cells = [f"{rows[k]['return_mean']:.1f} ± {rows[k]['return_std']:.1f}" for k in ADAPT_STEPS]

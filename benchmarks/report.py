@@ -36,10 +36,21 @@ LABELS = {
     "meta_ppo": "MetaPPO (MAML, ProMP-like)",
     "meta_trpo_ls08": "MetaTRPO (MAML), line_search_shrinking_factor=0.8",
     "anil_trpo_ls08": 'MetaTRPO, `adapt_layers="head"` (ANIL), line_search_shrinking_factor=0.8',
+    "meta_trpo_ls08_cont": "MetaTRPO (MAML), line_search_shrinking_factor=0.8, the `_ls08` run continued",
+    "anil_trpo_ls08_cont": 'MetaTRPO, `adapt_layers="head"` (ANIL), line_search_shrinking_factor=0.8, the `_ls08` run '
+    "continued",
 }
 #: the algorithms of the README's rows (other variant runs stay in docs/results.md); ``_ls08``: MetaTRPO's default
 #: line-search factor since 2026-12-16, the runs without it used 0.5
-README_ALGOS = ("meta_trpo", "anil_trpo", "meta_ppo", "meta_trpo_ls08", "anil_trpo_ls08")
+README_ALGOS = ("meta_trpo", "anil_trpo", "meta_ppo", "meta_trpo_ls08", "anil_trpo_ls08", "meta_trpo_ls08_cont",
+                "anil_trpo_ls08_cont")  # fmt: skip
+
+
+def paper_algo(algo: str) -> str:
+    """The algorithm whose paper number a variant run compares with: ``anil_trpo_ls08_cont`` -> ``anil_trpo``."""
+    return algo.split("_ls08")[0]
+
+
 PROTOCOLS = {
     "paper": "paper",
     "episodes": "episodes",
@@ -422,7 +433,7 @@ def readme_section() -> str:
             by_algo[run["algo"]].append((run, after))
         for algo in [a for a in README_ALGOS if a in by_algo]:
             values = [after for _, after in by_algo[algo]]
-            paper = CHEETAH_PAPER[env_name][algo.removesuffix("_ls08")]
+            paper = CHEETAH_PAPER[env_name][paper_algo(algo)]
             steps = np.mean([run["env_steps"] for run, _ in by_algo[algo]])
             spread = f" ± {np.std(values):.1f}" if len(values) > 1 else ""
             lines.append(

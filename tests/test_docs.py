@@ -1,4 +1,5 @@
-"""The README and the docs pages: generated tables up to date, relative links that resolve, no internal wording."""
+"""The README and the docs pages: generated tables up to date, relative links that resolve, no internal wording;
+and the run-file handling of the benchmark scripts that generate them."""
 
 import importlib.util
 import pathlib
@@ -12,10 +13,10 @@ PAGES = [ROOT / "README.md", ROOT / "CHANGELOG.md", *sorted((ROOT / "docs").rglo
 PAGES = [page for page in PAGES if "_build" not in page.parts and "notebooks" not in page.relative_to(ROOT).parts[1:2]]
 
 
-def _report_module():
+def _benchmark_module(name: str = "report"):
     sys.path.insert(0, str(ROOT / "benchmarks"))
     try:
-        spec = importlib.util.spec_from_file_location("benchmarks_report", ROOT / "benchmarks" / "report.py")
+        spec = importlib.util.spec_from_file_location(f"benchmarks_{name}", ROOT / "benchmarks" / f"{name}.py")
         module = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(module)
     finally:
@@ -27,7 +28,26 @@ def test_the_readme_results_table_is_generated_from_the_run_files():
     readme = (ROOT / "README.md").read_text()
     block = re.search(r"<!-- results-table:begin -->\n(.*?)\n<!-- results-table:end -->", readme, flags=re.S)
     assert block is not None
-    assert block.group(1) == _report_module().readme_section(), "run `python benchmarks/report.py readme`"
+    assert block.group(1) == _benchmark_module().readme_section(), "run `python benchmarks/report.py readme`"
+
+
+def test_a_continued_runs_log_starts_with_its_base_runs_rows(tmp_path):
+    cheetah = _benchmark_module("cheetah_reproduce")
+    base, new = tmp_path / "base.csv", tmp_path / "progress.csv"
+    base.write_text("time/iterations,meta/post_adaptation_return\n1,-5.0\n2,-4.0\n")
+    new.write_text("time/iterations,meta/post_adaptation_return\n1,3.0\n")
+    cheetah._prepend_progress(base, new)
+    assert new.read_text() == "time/iterations,meta/post_adaptation_return\n1,-5.0\n2,-4.0\n3,3.0\n"
+    assert base.read_text().count("\n") == 3  # the base run's own log is left as it was
+
+
+def test_every_cheetah_variant_has_a_label_and_a_paper_number():
+    cheetah, report = _benchmark_module("cheetah_reproduce"), _benchmark_module()
+    for algo in cheetah.ALGOS:
+        assert algo in report.LABELS
+        assert report.paper_algo(algo) in cheetah.ENVS["cheetah_dir"]["paper"]
+    assert report.paper_algo("anil_trpo_ls08_cont") == "anil_trpo"
+    assert all(cheetah.ALGOS[name] == cheetah.ALGOS[base] for name, base in cheetah.CONTINUES.items())
 
 
 @pytest.mark.parametrize("page", PAGES, ids=lambda p: str(p.relative_to(ROOT)))
