@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 import torch as th
-from report import LABELS, draw_seed_curves, paper_algo, write_results_section  # benchmarks/report.py
+from report import LABELS, draw_seed_curves, held_out_tasks, paper_algo, write_results_section  # benchmarks/report.py
 from stable_baselines3.common.logger import configure
 
 import sb3_meta
@@ -65,6 +65,7 @@ ENVS = {
     "cheetah_dir": {
         "make": sb3_meta.HalfCheetahDirEnv,
         "test_tasks": 2,
+        "repeats": 20,  # 40 adaptations, as in a training batch (one per direction, until 2026-12-16, was too noisy)
         "paper": {"meta_trpo": (293.0, "MAML paper, Table 5"), "anil_trpo": (363.0, "ANIL paper")},
         "target": 170.0,
     },
@@ -117,22 +118,29 @@ READING = {
         "-263 (9.9M) and -266 (19.5M), with the pre-adaptation return within 6 of it throughout."
     ),
     "cheetah_dir": (
-        "Reading: two seeds per row at 20M env steps each (63 meta-iterations, about 13% of the 500 meta-iterations "
-        "MAML's locomotion runs could use). At `line_search_shrinking_factor=0.5` (MetaTRPO's default when those runs "
-        "were made) every outer step rejected TRPO's full step and took the half step, a KL of about 0.003 of the 0.01 "
-        "bound, and neither algorithm gets near 170 after one step: 40.9 (MAML) and 50.2 (ANIL). The `_ls08` rows are the"
-        " same runs at 0.8 (rllab's and sb3-contrib TRPO's factor, the one MAML's code used, MetaTRPO's default now): the"
-        " full step is still rejected, 0.8 of it is accepted in 48-51 of 63 iterations (0.64 or 0.51 of it in the rest), "
-        "the KL is 0.008, and the same budget goes about three times as far: 110.2 (MAML) and 150.2 (ANIL) after one "
-        "step, 149.4 and 178.6 after two, with the training-batch return after one step at 80-110 over the last 10 "
-        "iterations against 34-46 at 0.5 (its curves reach 25 at iteration 28-34 instead of 44-48). The 170 target is met"
-        " by one model (ANIL seed 0, 169.9, which misses it by 0.1) and by MAML seed 1 and ANIL seed 1 after two steps "
-        "(195.8 and 191.6), not on the mean after one step. The held-out number of one model varies more than its "
-        "training curve (2 directions x 20 episodes, and the curve itself moves by ±20 from one iteration to the next): "
-        "MAML's seeds give 69 and 151 from curves that end within 10 of each other. The pre-adaptation return stays flat,"
-        " as it should for a direction task whose meta-policy cannot know the direction, while the return after one step "
-        "is still climbing steeply at 20M steps: the remaining gap to 293 / 363 reads as budget (~160M steps, 5-6 hours "
-        "per run here, or the Ray scale-out on more cores), not as a wrong inner loop."
+        "Reading: two seeds per row. The evaluation adapts to each of the two directions 20 times (40 adaptations of 20 "
+        "episodes, as in a training batch). Until 2026-12-16 it adapted once per direction, and that was too noisy: the "
+        "two MAML seeds at 0.8 scored 69.4 and 150.9 from training curves that end within 10 of each other, and the "
+        "40-adaptation evaluation gives them 112.0 and 110.6. Every number in the table is from the new evaluation, the "
+        "older models' included. At `line_search_shrinking_factor=0.5` (MetaTRPO's default when those runs were made) "
+        "every outer step rejected TRPO's full step and took the half step (KL about 0.003 of the 0.01 bound): 52.5 "
+        "(MAML) and 45.5 (ANIL) after one step at 20M env steps. At 0.8 (rllab's and sb3-contrib TRPO's factor, MAML's "
+        "code's, MetaTRPO's default now) the same 20M steps give 111.3 and 95.5. The `_cont` rows go on from those 0.8 "
+        "models for 63 more meta-iterations (40.3M env steps in all; the continuation draws its episodes with env seed "
+        "+1000 and its curve starts with the base run's 63 iterations). There **MAML passes the 170 target on the mean: "
+        "192.1 and 166.2, 179.1 ± 13.0 after one step, 259.5 and 198.6 after two**. ANIL barely moves in the second 20M "
+        "(95.5 to 104.0), although its training-batch return after one step still rises (80 and 101 over iterations "
+        "54-63, 126 and 127 over the last 10). The per-task table says where the gap is: every meta-policy runs backward "
+        "before adaptation (+37 to +106 for direction -1, -60 to -182 for direction 1). One step then makes backward "
+        "running faster (MAML at 40M: 327 and 291; ANIL: 206 and 232), but turns the cheetah forward only a little (MAML "
+        "57 and 41; ANIL -12 and -11). The forward task needs a different gait, not a faster one. MAML's step through the"
+        " whole network gets part of the way at 40M; ANIL's step through the last layer alone does not get there at "
+        "either budget. During the second 20M the line search accepts a smaller part of TRPO's step (0.8^3 to 0.8^5 of it"
+        " in most iterations, 0.8 in the first 40), at the same KL of about 0.008: the full step's KL is overshot by more"
+        " and more. Reading: MAML's remaining gap to 293 looks like budget (the curves still climb at 40M, about a "
+        "quarter of MAML's ~160M). ANIL's gap to 363 does not look like budget at this setting: its one head-only step "
+        "does not yet learn to reverse the gait. Candidates, not tested here: a larger inner step for ANIL (the ANIL "
+        "paper's own hyperparameters) or more inner steps."
     ),
 }
 
@@ -256,21 +264,21 @@ def write_evaluation(folder: pathlib.Path, result: AdaptationResult, episodes_pe
     """Print ``result`` and write it, with ``extra`` fields, as ``folder/eval.json``."""
     print(f"{folder.parent.name}/{folder.name}\n{result.table()}", flush=True)
     payload = {"summary": result.summary(), "step_sizes": result.step_sizes, "tasks": [str(t) for t in result.tasks],
+               "task_returns": {str(k): result.returns[k].tolist() for k in result.adapt_steps},  # one per task, in order
                "episodes_per_task": episodes_per_task, **extra, "date": datetime.date.today().isoformat()}  # fmt: skip
     atomic_write_text(folder / "eval.json", json.dumps(payload, indent=2))
 
 
 def evaluate(args: argparse.Namespace) -> None:
     for env_name, spec in ENVS.items():
-        if not (ROOT / "results" / env_name).is_dir():
+        if env_name not in args.env or not (ROOT / "results" / env_name).is_dir():
             continue
-        n_tasks = spec["test_tasks"]
-        env = spec["make"](n_envs=n_tasks, seed=EVAL_SEED, split="test")
-        tasks = env.sample_tasks(n_tasks, split="test", seed=EVAL_SEED, replace=False) if n_tasks == 2 else None
+        n_tasks, repeats = spec["test_tasks"], spec.get("repeats", 1)
+        env = spec["make"](n_envs=n_tasks * repeats, seed=EVAL_SEED, split="test")
+        tasks = held_out_tasks(env, n_tasks, repeats, EVAL_SEED) if repeats > 1 else None
         for folder, model in models_to_evaluate(env_name, args.force):
-            result = evaluate_adaptation(
-                model, env, n_tasks=n_tasks, tasks=tasks, seed=EVAL_SEED, adapt_steps=ADAPT_STEPS, episodes_per_task=20
-            )
+            result = evaluate_adaptation(model, env, n_tasks=n_tasks * repeats, tasks=tasks, seed=EVAL_SEED,
+                                         adapt_steps=ADAPT_STEPS, episodes_per_task=20)  # fmt: skip
             write_evaluation(folder, result, 20)
         env.close()
 
@@ -308,6 +316,28 @@ def policy_std(model: MetaTRPO) -> list[float]:
     return model.policy.log_std.detach().exp().tolist()  # type: ignore[operator]
 
 
+def _per_task_lines(results_dir: pathlib.Path) -> list[str]:
+    """The report's table of each run's mean return per distinct held-out task (over its repeats) and how many of
+    its adaptations scored above 0 after one step, from the ``task_returns`` of the ``eval.json`` files."""
+    evaluations = {file.parent.name: json.loads(file.read_text()) for file in sorted(results_dir.glob("*/eval.json"))}
+    evaluations = {name: data for name, data in evaluations.items() if "task_returns" in data}
+    if not evaluations:
+        return []
+    tasks = sorted(set(next(iter(evaluations.values()))["tasks"]))
+    lines = ["", "Per held-out task (mean over its adaptations, before / after 1 step / after 2 steps) and the share of "
+             "adaptations with a return above 0 after 1 step:", "", "| run | " + " | ".join(tasks) + " | above 0 |",
+             "| --- |" + " --- |" * (len(tasks) + 1)]  # fmt: skip
+    for name, data in evaluations.items():
+        returns = {k: np.array(v) for k, v in data["task_returns"].items()}
+        cells = []
+        for task in tasks:
+            mask = np.array(data["tasks"]) == task
+            cells.append(" / ".join(f"{returns[str(k)][mask].mean():.1f}" for k in ADAPT_STEPS))
+        above = f"{int((returns['1'] > 0).sum())} of {returns['1'].size}"
+        lines.append(f"| `{name}` | {' | '.join(cells)} | {above} |")
+    return lines
+
+
 def _step_size_lines(results_dir: pathlib.Path) -> list[str]:
     """The report's table of every ``step_sizes.json`` under ``results_dir``."""
     lines = []
@@ -334,7 +364,9 @@ def report(args: argparse.Namespace) -> None:
         "Generated by `python benchmarks/cheetah_reproduce.py report` from `benchmarks/results/cheetah_*/` "
         "(do not edit by hand). MAML's setting: 40 tasks x 20 episodes x H=200 per meta-iteration (320k env steps, "
         "pre- and post-adaptation), 2x100 ReLU, inner step 0.1, KL 0.01, HVPs on a quarter of the tasks. Meta-test: "
-        "20 episodes per task before adaptation and after each step (step sizes 0.1, then 0.05).",
+        "20 episodes per task before adaptation and after each step (step sizes 0.1, then 0.05); HalfCheetahDir's two "
+        "directions are each adapted to 20 times (40 adaptations, as in a training batch; the evaluations before "
+        "2026-12-16 adapted once per direction, and two seeds with the same training curve could differ by 80).",
         "",
         "Commands: `python benchmarks/cheetah_reproduce.py train --env <env> --algo <algo> --seed <k> --iterations 63` "
         "(one torch thread, two runs at a time on the 2-vCPU machine), then `... evaluate` and `... report`. "
@@ -388,6 +420,9 @@ def report(args: argparse.Namespace) -> None:
                     f"| {env_name} | {LABELS[algo]} | mean ± std over {len(values)} seeds | | | | "
                     f"| {np.mean(values):.1f} ± {np.std(values):.1f} | | | | |"
                 )
+        for name, base in CONTINUES.items():  # a continued run's curve starts with its base run's: draw it once
+            if len(curves.get(name, [])) == len(curves.get(base, [])):
+                curves.pop(base, None)
         for algo, runs in curves.items():
             draw_seed_curves(ax, runs, LABELS[algo])
         if curves:
@@ -400,6 +435,8 @@ def report(args: argparse.Namespace) -> None:
             save_figure(fig, image, bbox_inches="tight")  # the saved image grows to hold the legend
             lines += ["", f"![{env_name} curves](img/{image.name})"]
         plt.close(fig)
+        if spec.get("repeats", 1) > 1:
+            lines += _per_task_lines(results_dir)
         lines += _step_size_lines(results_dir)
         lines += ["", READING.get(env_name, ""), ""]
     print(write_results_section(lines, "cheetah"))
@@ -413,7 +450,7 @@ def run_commands(
     add_train_arguments: Callable[[argparse.ArgumentParser], Any] | None = None,
 ) -> None:
     """The command line of a reproduction script: ``train --env --algo --seed --iterations [--force]``,
-    ``evaluate [--force]`` and ``report``, each run by the function of that name in ``commands_``."""  # fmt: skip
+    ``evaluate [--force] [--env ...]`` and ``report``, each run by the function of that name in ``commands_``."""  # fmt: skip
     parser = argparse.ArgumentParser(description=description, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--num-threads", type=int, default=1)
     commands = parser.add_subparsers(dest="command", required=True)
@@ -426,7 +463,8 @@ def run_commands(
     if add_train_arguments is not None:
         add_train_arguments(train_parser)
     eval_parser = commands.add_parser("evaluate")
-    eval_parser.add_argument("--force", action="store_true")
+    eval_parser.add_argument("--force", action="store_true", help="evaluate again the models that have an eval.json")
+    eval_parser.add_argument("--env", choices=envs, nargs="+", default=envs, help="only these benchmarks")
     commands.add_parser("report")
     if "step-sizes" in commands_:
         sizes_parser = commands.add_parser("step-sizes", help="return after one step for several step sizes")

@@ -99,7 +99,7 @@ def evaluate(args: argparse.Namespace) -> None:
     from sb3_meta.integrations import metaworld_evaluate
 
     for env_name, task in ENVS.items():
-        if not (ROOT / "results" / env_name).is_dir():
+        if env_name not in args.env or not (ROOT / "results" / env_name).is_dir():
             continue
         env = make_env(env_name, TEST_GOALS, EVAL_SEED, split="test")
         for folder, model in models_to_evaluate(env_name, args.force):

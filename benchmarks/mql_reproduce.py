@@ -38,7 +38,7 @@ import gymnasium as gym
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from report import write_results_section  # benchmarks/report.py
+from report import held_out_tasks, write_results_section  # benchmarks/report.py
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.noise import NormalActionNoise
@@ -168,12 +168,6 @@ def make_env(preset: dict[str, Any], seed: int, split: str, oracle: bool, n_envs
     return env
 
 
-def held_out_tasks(env: TaskVecEnv, preset: dict[str, Any]) -> list[Any]:
-    """The held-out tasks, the same for every variant and evaluation (distinct, each ``repeats`` times)."""
-    tasks = env.sample_tasks(preset["test_tasks"], "test", seed=EVAL_SEED, replace=False)
-    return tasks * preset.get("repeats", 1)
-
-
 def evaluate(model: MQL, env: TaskVecEnv, tasks: list[Any], variant: str) -> dict[str, Any]:
     """Returns on the held-out tasks; for the context model also after MQL's adaptation, with ESS and λ."""
     adapt = variant == "context"
@@ -257,7 +251,7 @@ def train(args: argparse.Namespace) -> None:
     )
     model.set_logger(configure(str(folder), ["csv"]))
     test_env = make_env(preset, EVAL_SEED, "test", oracle, n_envs=preset["test_tasks"] * preset.get("repeats", 1))
-    tasks = held_out_tasks(test_env, preset)
+    tasks = held_out_tasks(test_env, preset["test_tasks"], preset.get("repeats", 1), EVAL_SEED)  # same for every variant
     evaluation = HeldOutEvaluation(test_env, tasks, args.variant, args.eval_freq, folder / "evaluations.json")
     command = (
         f"python benchmarks/mql_reproduce.py train --env {args.env} --variant {args.variant} --seed {args.seed} "

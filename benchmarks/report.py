@@ -46,6 +46,12 @@ README_ALGOS = ("meta_trpo", "anil_trpo", "meta_ppo", "meta_trpo_ls08", "anil_tr
                 "anil_trpo_ls08_cont")  # fmt: skip
 
 
+def held_out_tasks(env: Any, n: int, repeats: int, seed: int) -> list[Any]:
+    """``n`` distinct held-out tasks of ``env`` (a ``TaskVecEnv``), each ``repeats`` times: one adaptation per repeat,
+    so that a task's number is not the luck of one adaptation (HalfCheetahDir has only two tasks)."""  # fmt: skip
+    return env.sample_tasks(n, "test", seed=seed, replace=False) * repeats
+
+
 def paper_algo(algo: str) -> str:
     """The algorithm whose paper number a variant run compares with: ``anil_trpo_ls08_cont`` -> ``anil_trpo``."""
     return algo.split("_ls08")[0]
@@ -333,18 +339,21 @@ def navigation_section(runs: list[dict[str, Any]]) -> str:
 
 
 def draw_seed_curves(ax: Any, runs: list[tuple[np.ndarray, np.ndarray, np.ndarray]], label: str) -> None:
-    """Draw one algorithm's training curves on ``ax``: IQM and 95% bootstrap CI over seeds, after 1 step and before.
+    """Draw one algorithm's training curves on ``ax``: IQM and 95% bootstrap CI over seeds, after 1 step (solid) and
+    before (dashed, the same colour).
 
     ``runs`` holds one ``(env steps, after 1 step, before)`` triple of arrays per seed; the curves are interpolated on
     the steps all seeds reached.
     """
     grid = np.linspace(max(r[0][0] for r in runs), min(r[0][-1] for r in runs), 100)
+    color = None  # the next in the axes' cycle, then the same for "before"
     for index, style, what in ((1, "-", "after 1 step"), (2, "--", "before")):
         values = np.stack([np.interp(grid, r[0], r[index]) for r in runs])
         iqm, (low, high) = interquartile_mean(values), bootstrap_ci(values)
         name = f"{label.replace('`', '')}, {what} ({len(runs)} seed{'s' * (len(runs) > 1)})"
-        (line,) = ax.plot(grid, iqm, style, label=name)
-        ax.fill_between(grid, low, high, color=line.get_color(), alpha=0.15)
+        (line,) = ax.plot(grid, iqm, style, color=color, label=name)
+        color = line.get_color()
+        ax.fill_between(grid, low, high, color=color, alpha=0.15)
 
 
 def write_results_section(lines: list[str], name: str) -> str:
