@@ -137,10 +137,16 @@ READING = {
         " whole network gets part of the way at 40M; ANIL's step through the last layer alone does not get there at "
         "either budget. During the second 20M the line search accepts a smaller part of TRPO's step (0.8^3 to 0.8^5 of it"
         " in most iterations, 0.8 in the first 40), at the same KL of about 0.008: the full step's KL is overshot by more"
-        " and more. Reading: MAML's remaining gap to 293 looks like budget (the curves still climb at 40M, about a "
-        "quarter of MAML's ~160M). ANIL's gap to 363 does not look like budget at this setting: its one head-only step "
-        "does not yet learn to reverse the gait. Candidates, not tested here: a larger inner step for ANIL (the ANIL "
-        "paper's own hyperparameters) or more inner steps."
+        " and more. A larger test-time step does not turn the cheetah either (the step-size tables of the two 40M seed-0 "
+        "models: 0.2 is about as good as 0.1, 0.4 and 0.8 are worse, and the forward return after one step stays between "
+        "-39 and +15 for both). One model's number is itself uncertain: its 40 adaptations spread by about ±150, so its "
+        "mean has a standard error of about 25, and the step-size table's 20 adaptations at step 0.1 score the ANIL model"
+        " at 158 where the main evaluation has 97. The training curves (40 adaptations per iteration; 126 and 127 for "
+        "ANIL, 192 and 179 for MAML over the last 10 iterations) are the more precise comparison, and they tell the same "
+        "story. Reading: MAML's remaining gap to 293 looks like budget (its curves still climb at 40M, about a quarter of"
+        " MAML's ~160M). ANIL's gap to 363 does not look like budget alone at this setting: its one head-only step has "
+        "not learned to reverse the gait, and a larger test-time step does not do it. What is left to try is meta-"
+        "training ANIL with a larger inner step or more inner steps (not tested here)."
     ),
 }
 
@@ -295,12 +301,18 @@ def step_sizes(args: argparse.Namespace) -> None:
     for episodes in args.episodes:
         for inner_lr in args.inner_lr:  # a fresh env and torch seed per row: every row starts from the same episodes
             env = spec["make"](n_envs=args.tasks, seed=EVAL_SEED, split="test")
-            tasks = env.sample_tasks(args.tasks, split="test", seed=EVAL_SEED, replace=spec["test_tasks"] == 2)
+            if spec.get("repeats", 1) > 1:  # the distinct tasks in turn, as in evaluate
+                tasks = held_out_tasks(env, spec["test_tasks"], -(-args.tasks // spec["test_tasks"]), EVAL_SEED)
+                tasks = tasks[: args.tasks]
+            else:
+                tasks = env.sample_tasks(args.tasks, split="test", seed=EVAL_SEED, replace=False)
             th.manual_seed(EVAL_SEED)
             result = evaluate_adaptation(model, env, tasks=tasks, adapt_steps=(0, 1), episodes_per_task=episodes,
                                          inner_lr=inner_lr)  # fmt: skip
+            per_task = {str(task): float(result.returns[1][[str(t) == str(task) for t in tasks]].mean())
+                        for task in dict.fromkeys(tasks)}  # fmt: skip
             rows.append({"episodes": episodes, "inner_lr": inner_lr, "before": result.mean_return(0),
-                         "after": result.mean_return(1)})  # fmt: skip
+                         "after": result.mean_return(1), "after_per_task": per_task})  # fmt: skip
             print(f"{args.run}: {episodes} episodes, step {inner_lr:g}: {rows[-1]['before']:.1f} -> "
                   f"{rows[-1]['after']:.1f}", flush=True)  # fmt: skip
             env.close()
@@ -339,18 +351,22 @@ def _per_task_lines(results_dir: pathlib.Path) -> list[str]:
 
 
 def _step_size_lines(results_dir: pathlib.Path) -> list[str]:
-    """The report's table of every ``step_sizes.json`` under ``results_dir``."""
+    """The report's table of every ``step_sizes.json`` under ``results_dir`` (with the return after one step on each
+    task where there are at most 4 distinct ones)."""  # fmt: skip
     lines = []
     for file in sorted(results_dir.glob("*/step_sizes.json")):
         data = json.loads(file.read_text())
+        tasks = list(data["rows"][0].get("after_per_task", {}))
+        tasks = tasks if len(tasks) <= 4 else []
         lines += ["", f"Test-time step sizes of `{file.parent.name}` on {data['tasks']} held-out tasks "
                   f"(`{data['command']}`, {data['date']}); the meta-policy's action standard deviation per joint: "
                   f"{', '.join(f'{v:.2f}' for v in data['policy_std'])}:", "",
-                  "| episodes per task | step size | before | after 1 step | gain |",
-                  "| --- | --- | --- | --- | --- |"]  # fmt: skip
+                  "| episodes per task | step size | before | after 1 step | gain |" + "".join(f" {t} |" for t in tasks),
+                  "| --- | --- | --- | --- | --- |" + " --- |" * len(tasks)]  # fmt: skip
         for row in data["rows"]:
             lines.append(f"| {row['episodes']} | {row['inner_lr']:g} | {row['before']:.1f} | {row['after']:.1f} "
-                         f"| {row['after'] - row['before']:+.1f} |")  # fmt: skip
+                         f"| {row['after'] - row['before']:+.1f} |"
+                         + "".join(f" {row['after_per_task'][t]:.1f} |" for t in tasks))  # fmt: skip
     return lines
 
 
