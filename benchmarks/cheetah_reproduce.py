@@ -73,7 +73,7 @@ ENVS = {
         "make": functools.partial(sb3_meta.HalfCheetahVelEnv, velocity_range=(0.0, 2.0)),
         "test_tasks": 40,
         "paper": {"meta_trpo": (-139.0, "ANIL paper (MAML)"), "anil_trpo": (-121.0, "ANIL paper (ANIL)")},
-        "target": -139.0,
+        "target": {"meta_trpo": -139.0, "anil_trpo": -121.0},  # the issue's: the ANIL paper's number of each
     },
     "cheetah_vel_0_3": {  # ProMP's and PEARL's range (the env's default): no MAML / ANIL number to compare with
         "make": sb3_meta.HalfCheetahVelEnv,
@@ -86,26 +86,24 @@ ADAPT_STEPS, EVAL_SEED = (0, 1, 2), 2017
 #: the reading of each env's result (prose; the numbers above it are generated)
 READING = {
     "cheetah_vel": (
-        "Reading: two seeds each of MAML and ANIL at 20M env steps with MAML's target velocities U[0, 2] (standing "
-        "still scores about -200). After one step -184.0 (MAML) and -180.2 (ANIL) on 40 held-out velocities, against "
-        "-139 and -121 (ANIL paper): not met, and the seeds agree within 3. The meta-policy itself improves (training "
-        "batch after one step: -249 to -273 at the first iteration, -163 to -170 at the last) but the inner step's gain"
-        " shrinks as it does: +9.5 to +11.3 on average over the first 10 iterations, +0.8 to +3.7 over the last 10, and"
-        " +3.5 to +7.8 on the held-out velocities. So at this budget the policies learn a good average gait and not yet"
-        " how to change speed from one step of 20 episodes, which is where MAML's gain on a velocity task comes from. "
-        "Every outer step of every run here rejected TRPO's full step and took the half step "
-        "(`line_search_shrinking_factor=0.5`, MetaTRPO's default at the time; 0.8 since), so each iteration used a KL "
-        "of about 0.003 of the 0.01 bound. The `meta_trpo_ls08` row repeats seed 0 with 0.8 (rllab's and sb3-contrib "
-        "TRPO's factor, the one MAML's own code used) for 30 iterations: the 0.8 step is accepted every time (KL 0.0074"
-        " on average), and the training-batch return over iterations 21-30 is -191 against -205 with 0.5, about 10 "
-        "iterations ahead; but its adaptation gain collapses as fast (+1.2 over iterations 21-30, -2.1 on the held-out "
-        "velocities). A larger step makes the meta-policy learn faster; it does not by itself make the step adapt. The "
-        "step-size tables above (seed 0 of MAML and ANIL, 10 held-out velocities) ask why the gain is small: a "
-        "test-time step of 0.05-0.1 is the best (+3 to +9 with 20 episodes, +7 to +11 with 80), and 0.2 or more makes "
-        "the return worse (by up to 86). So neither the step size nor the noise of a 20-episode gradient is what holds "
-        "the gain back; the one-step gradient of these meta-policies does not yet change the speed much. Their action "
-        "noise is also still large: the policies' standard deviations are 0.5-0.9 per joint after 20M steps (1.0 at the"
-        " start, on actions in [-1, 1]), which limits how closely any of them can track a velocity."
+        "Reading: MAML's target velocities U[0, 2] (standing still scores about -200), 40 held-out velocities, 20M env "
+        "steps per run, two seeds per row. At `line_search_shrinking_factor=0.5` (MetaTRPO's default when those runs were"
+        " made; every outer step took half of TRPO's step, a KL of about 0.003) the return after one step is -184.0 "
+        "(MAML) and -180.2 (ANIL) against -139 and -121 (ANIL paper). The meta-policy improves, but the inner step's gain"
+        " shrinks as it does: +9.5 to +11.3 on average over the first 10 iterations, +0.8 to +3.7 over the last 10, +3.5 "
+        "to +7.8 held out. The step-size tables above (seed 0 of the 0.5 runs, 10 held-out velocities) show that a test-"
+        "time step of 0.05-0.1 is already the best and that 80 episodes add little, so at 0.5 the one-step gradient of "
+        "these meta-policies does not change the speed much. At 0.8 (the `_ls08` rows, MetaTRPO's default now) the gain "
+        "also falls at first (+8.7 to +10.9 over iterations 1-10, -0.7 to +1.2 over 21-30), and the 30-iteration "
+        "`meta_trpo_ls08` runs (9.6M steps, -197.4 and -198.3 held out) stopped there. Then it grows again: +11.6 to "
+        "+18.8 over iterations 41-50, +26 to +46 over the last 3. At 20M this gives **-145.8 ± 6.2 for MAML** (-152.1 and"
+        " -139.6, the `_cont` rows, which continue the 30-iteration runs to 63) **and -143.2 ± 2.4 for ANIL** (-140.8 and"
+        " -145.6), and -138.4 / -139.5 after two steps. Neither target is met after one step, but the gap to MAML's -139 "
+        "shrank from 45 to 7 and ANIL's to -121 from 59 to 22. MAML seed 1 misses -139 by 0.6, and MAML passes it after "
+        "two steps on the mean. The training-batch return after one step is still rising at 20M (-143 to -152 over the "
+        "last 10 iterations, up by 9-17 from iterations 51-60 to 61-63), so the targets look like a matter of budget at "
+        "0.8 (not measured beyond 20M). The policies' action noise is still large (standard deviations of 0.5-0.9 per "
+        "joint after 20M steps at 0.5), which limits how closely any of them can track a velocity."
     ),
     "cheetah_vel_0_3": (
         "Reading: target velocities U[0, 3] (ProMP's and PEARL's range, the env's default), a range for which neither "
@@ -423,8 +421,8 @@ def report(args: argparse.Namespace) -> None:
             after = rows[1]["return_mean"]
             finals.setdefault(run["algo"], []).append(after)
             cells = [f"{rows[k]['return_mean']:.1f} ± {rows[k]['return_std']:.1f}" for k in ADAPT_STEPS]
-            met = "met" if after >= spec["target"] else "not met"
-            met = "n/a" if np.isnan(spec["target"]) else f"≥ {spec['target']:g}: {met}"
+            target = spec["target"][paper_algo(run["algo"])] if isinstance(spec["target"], dict) else spec["target"]
+            met = "n/a" if np.isnan(target) else f"≥ {target:g}: {'met' if after >= target else 'not met'}"
             budget = f"{run['iterations']} | {run['env_steps'] / 1e6:.1f}M | {run['train_time_s'] / 60:.0f} min"
             lines.append(
                 f"| {env_name} | {LABELS[run['algo']]} | {run['seed']} | {budget} | {' | '.join(cells)} "
