@@ -170,7 +170,8 @@ def train_run(
     A finished run is never replaced without ``--force`` (its progress.csv would be truncated at once).
 
     :param script: the benchmark script's file name, for the command in ``run.json``
-    :param make_env: builds the training env (called after the ``--force`` check)
+    :param make_env: builds the training env from its ``seed=`` (called after the ``--force`` check): the run's seed, a
+        continuation's plus ``CONTINUATION_SEED_OFFSET``
     :param settings: MetaTRPO's keyword arguments, recorded in ``run.json``
     :param extra: more fields for ``run.json``
     :param continues: the algorithm of a finished run of the same env and seed to go on from: its final model is
@@ -184,21 +185,22 @@ def train_run(
         raise SystemExit(f"{folder} already holds a run: pass --force to replace it, or choose another --seed.")
     folder.mkdir(parents=True, exist_ok=True)
     model_file.parent.mkdir(parents=True, exist_ok=True)
+    recorded_settings = {k: (str(v) if k == "policy_kwargs" else v) for k, v in settings.items()}
     base: dict[str, Any] = {"iterations": 0, "train_time_s": 0.0}
+    env_seed = args.seed if continues is None else args.seed + CONTINUATION_SEED_OFFSET
     if continues is not None:
         base_folder = ROOT / "results" / args.env / f"{continues}_seed{args.seed}"
         if not (base_folder / "run.json").exists():
             raise SystemExit(f"{base_folder} holds no run to continue: train --algo {continues} first.")
         base = json.loads((base_folder / "run.json").read_text())
-        if base["status"] != "done" or base["settings"] != {k: (str(v) if k == "policy_kwargs" else v)
-                                                            for k, v in settings.items()}:  # fmt: skip
+        if base["status"] != "done" or base["settings"] != recorded_settings:
             raise SystemExit(f"{base_folder}: not finished, or trained with other settings than {args.algo}'s.")
-    env = make_env()
+    env = make_env(seed=env_seed)
     if continues is None:
         model = MetaTRPO("MlpPolicy", env, seed=args.seed, **settings, **model_kwargs)
     else:
         model = MetaTRPO.load(ROOT.parent / base["model"], env=env, device="cpu", **model_kwargs)
-        model.set_random_seed(args.seed + CONTINUATION_SEED_OFFSET)
+        model.set_random_seed(env_seed)
     model.set_logger(configure(str(folder), ["csv"]))
     record: dict[str, Any] = {
         "benchmark": args.env,
@@ -206,7 +208,7 @@ def train_run(
         "algo": args.algo,
         "seed": args.seed,
         "iterations": base["iterations"] + args.iterations,
-        "settings": {k: (str(v) if k == "policy_kwargs" else v) for k, v in settings.items()},
+        "settings": recorded_settings,
         "command": f"python benchmarks/{script} train --env {args.env} --algo {args.algo} --seed {args.seed} "
         f"--iterations {args.iterations}",
         "machine": machine(),
@@ -215,7 +217,7 @@ def train_run(
     }
     if continues is not None:
         record.update(continues=f"{continues}_seed{args.seed}", continues_command=base["command"],
-                      continues_started=base["started"], env_seed=args.seed + CONTINUATION_SEED_OFFSET)  # fmt: skip
+                      continues_started=base["started"], env_seed=env_seed)  # fmt: skip
     atomic_write_text(folder / "run.json", json.dumps(record, indent=2))
     start = time.perf_counter()
     model.learn(args.iterations * steps_per_iteration, reset_num_timesteps=continues is None)
@@ -246,11 +248,9 @@ def _prepend_progress(base_file: pathlib.Path, file: pathlib.Path) -> None:
 
 
 def train(args: argparse.Namespace) -> None:
-    continues = CONTINUES.get(args.algo)
-    seed = args.seed + (CONTINUATION_SEED_OFFSET if continues else 0)
-    make = functools.partial(ENVS[args.env]["make"], n_envs=40, seed=seed)  # one sub-env per task
+    make = functools.partial(ENVS[args.env]["make"], n_envs=40)  # one sub-env per task
     train_run(args, "cheetah_reproduce.py", make, STEPS_PER_ITERATION, {**SETTING, **ALGOS[args.algo]},
-              continues=continues, update_threads=args.update_threads)  # fmt: skip
+              continues=CONTINUES.get(args.algo), update_threads=args.update_threads)  # fmt: skip
 
 
 def models_to_evaluate(env_name: str, force: bool) -> Iterator[tuple[pathlib.Path, MetaTRPO]]:
@@ -307,8 +307,7 @@ def step_sizes(args: argparse.Namespace) -> None:
             th.manual_seed(EVAL_SEED)
             result = evaluate_adaptation(model, env, tasks=tasks, adapt_steps=(0, 1), episodes_per_task=episodes,
                                          inner_lr=inner_lr)  # fmt: skip
-            per_task = {str(task): float(result.returns[1][[str(t) == str(task) for t in tasks]].mean())
-                        for task in dict.fromkeys(tasks)}  # fmt: skip
+            per_task = _per_task_means([str(t) for t in tasks], result.returns[1])
             rows.append({"episodes": episodes, "inner_lr": inner_lr, "before": result.mean_return(0),
                          "after": result.mean_return(1), "after_per_task": per_task})  # fmt: skip
             print(f"{args.run}: {episodes} episodes, step {inner_lr:g}: {rows[-1]['before']:.1f} -> "
@@ -326,6 +325,12 @@ def policy_std(model: MetaTRPO) -> list[float]:
     return model.policy.log_std.detach().exp().tolist()  # type: ignore[operator]
 
 
+def _per_task_means(tasks: list[str], returns: list[float] | np.ndarray) -> dict[str, float]:
+    """The mean of ``returns`` (one per adaptation) over each distinct task of ``tasks`` (their names), in order."""
+    names, values = np.array(tasks), np.asarray(returns)
+    return {task: float(values[names == task].mean()) for task in dict.fromkeys(tasks)}
+
+
 def _per_task_lines(results_dir: pathlib.Path) -> list[str]:
     """The report's table of each run's mean return per distinct held-out task (over its repeats) and how many of
     its adaptations scored above 0 after one step, from the ``task_returns`` of the ``eval.json`` files."""
@@ -338,12 +343,10 @@ def _per_task_lines(results_dir: pathlib.Path) -> list[str]:
              "adaptations with a return above 0 after 1 step:", "", "| run | " + " | ".join(tasks) + " | above 0 |",
              "| --- |" + " --- |" * (len(tasks) + 1)]  # fmt: skip
     for name, data in evaluations.items():
-        returns = {k: np.array(v) for k, v in data["task_returns"].items()}
-        cells = []
-        for task in tasks:
-            mask = np.array(data["tasks"]) == task
-            cells.append(" / ".join(f"{returns[str(k)][mask].mean():.1f}" for k in ADAPT_STEPS))
-        above = f"{int((returns['1'] > 0).sum())} of {returns['1'].size}"
+        means = [_per_task_means(data["tasks"], data["task_returns"][str(k)]) for k in ADAPT_STEPS]
+        cells = [" / ".join(f"{by_task[task]:.1f}" for by_task in means) for task in tasks]
+        after = np.array(data["task_returns"]["1"])
+        above = f"{int((after > 0).sum())} of {after.size}"
         lines.append(f"| `{name}` | {' | '.join(cells)} | {above} |")
     return lines
 

@@ -91,7 +91,7 @@ def make_env(env_name: str, n_envs: int, seed: int, split: str = "train") -> Any
 
 
 def train(args: argparse.Namespace) -> None:
-    train_run(args, "ml1_reproduce.py", functools.partial(make_env, args.env, TASKS, args.seed), STEPS_PER_ITERATION,
+    train_run(args, "ml1_reproduce.py", functools.partial(make_env, args.env, TASKS), STEPS_PER_ITERATION,
               {**SETTING, **ALGOS[args.algo]}, extra={"task": ENVS[args.env], "goals_seed": GOALS_SEED})  # fmt: skip
 
 

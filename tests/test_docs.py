@@ -47,7 +47,6 @@ def test_every_cheetah_variant_has_a_label_and_a_paper_number():
         assert algo in report.LABELS
         assert report.paper_algo(algo) in cheetah.ENVS["cheetah_dir"]["paper"]
     assert report.paper_algo("anil_trpo_ls08_cont") == "anil_trpo"
-    assert all(cheetah.ALGOS[name] == cheetah.ALGOS[base] for name, base in cheetah.CONTINUES.items())
 
 
 @pytest.mark.parametrize("page", PAGES, ids=lambda p: str(p.relative_to(ROOT)))
