@@ -46,10 +46,17 @@ ALGOS: dict[str, dict[str, Any]] = {
     # rllab's (MAML's code) and sb3-contrib TRPO's backtracking factor, MetaTRPO's default since these runs
     "meta_trpo_ls08": {"line_search_shrinking_factor": 0.8},
     "anil_trpo_ls08": {"adapt_layers": "head", "line_search_shrinking_factor": 0.8},
+    # ANIL's step moves only the last layer: meta-train it with a 3x larger inner step (HalfCheetahDir's forward task)
+    "anil_trpo_ls08_lr03": {"adapt_layers": "head", "line_search_shrinking_factor": 0.8, "inner_lr": 0.3},
 }
 #: runs that go on from another run's final model (same env and seed) for ``--iterations`` more meta-iterations
-CONTINUES = {"meta_trpo_ls08_cont": "meta_trpo_ls08", "anil_trpo_ls08_cont": "anil_trpo_ls08"}
-ALGOS.update({name: ALGOS[base] for name, base in CONTINUES.items()})
+CONTINUES = {
+    "meta_trpo_ls08_cont": "meta_trpo_ls08",
+    "anil_trpo_ls08_cont": "anil_trpo_ls08",
+    "meta_trpo_ls08_cont2": "meta_trpo_ls08_cont",  # a continuation's continuation (HalfCheetahVel to 40M)
+}
+for _name, _base in CONTINUES.items():  # in order, so that a continuation's base may itself be one
+    ALGOS[_name] = ALGOS[_base]
 #: a continuation's env seed is the run's seed plus this, so that it does not replay its base run's episodes
 CONTINUATION_SEED_OFFSET = 1000
 SETTING = {

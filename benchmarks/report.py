@@ -39,11 +39,13 @@ LABELS = {
     "meta_trpo_ls08_cont": "MetaTRPO (MAML), line_search_shrinking_factor=0.8, the `_ls08` run continued",
     "anil_trpo_ls08_cont": 'MetaTRPO, `adapt_layers="head"` (ANIL), line_search_shrinking_factor=0.8, the `_ls08` run '
     "continued",
+    "meta_trpo_ls08_cont2": "MetaTRPO (MAML), line_search_shrinking_factor=0.8, the `_cont` run continued",
+    "anil_trpo_ls08_lr03": 'MetaTRPO, `adapt_layers="head"` (ANIL), line_search_shrinking_factor=0.8, inner_lr=0.3',
 }
 #: the algorithms of the README's rows (other variant runs stay in docs/results.md); ``_ls08``: MetaTRPO's default
 #: line-search factor since 2026-12-16, the runs without it used 0.5
 README_ALGOS = ("meta_trpo", "anil_trpo", "meta_ppo", "meta_trpo_ls08", "anil_trpo_ls08", "meta_trpo_ls08_cont",
-                "anil_trpo_ls08_cont")  # fmt: skip
+                "anil_trpo_ls08_cont", "meta_trpo_ls08_cont2", "anil_trpo_ls08_lr03")  # fmt: skip
 
 
 def held_out_tasks(env: Any, n: int, repeats: int, seed: int) -> list[Any]:
