@@ -6,6 +6,8 @@ H=200, inner step 0.1, KL bound 0.01. Each meta-iteration is 320k env steps (pre
 HalfCheetahDir), 170 / 363 (ANIL paper's MAML / ANIL); HalfCheetahVel -139 / -121 (ANIL paper).
 
     python benchmarks/cheetah_reproduce.py train --env cheetah_dir --algo meta_trpo --seed 0 --iterations 63
+    # 63 more meta-iterations from that run's final model (CONTINUES: a continued run's name and its base's)
+    python benchmarks/cheetah_reproduce.py train --env cheetah_dir --algo meta_trpo_ls08_cont --seed 0 --iterations 63
     python benchmarks/cheetah_reproduce.py evaluate        # every trained model, 0/1/2 steps on the test tasks
     python benchmarks/cheetah_reproduce.py report          # table + curves into docs/results.md and docs/img
     # return after one step of one model for several test-time step sizes and episode counts
