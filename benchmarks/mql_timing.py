@@ -2,32 +2,53 @@
 
 Both models fill their replay buffers with the same number of random HalfCheetahVel transitions, then
 time ``train(gradient_steps, batch_size)`` (SB3's TD3 update loop; MQL's adds the history gathers and
-four GRU passes: actor, critic, target actor, target critic). Goal of the issue: the context costs at most
-2x at H=20.
+the GRU passes of actor, critic and their targets). MQL runs its compiled GRU kernel
+(``sb3_meta.mql.native_gru``) and, in the same process, ``nn.GRU`` (the kernel switched off) for comparison.
+Goal of the issue: the context costs at most 2x at H=20.
 
-    python benchmarks/mql_timing.py --history-length 20 --gradient-steps 300
+    python benchmarks/mql_timing.py --history-length 1 20 --gradient-steps 200 --repeats 3
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import time
+from collections.abc import Iterator
+from unittest import mock
 
 import torch as th
 from stable_baselines3 import TD3
 
 import sb3_meta
-from sb3_meta.mql import MQL
+from sb3_meta.mql import MQL, native_gru
 
 
-def steps_per_second(model, gradient_steps: int, batch_size: int, repeats: int) -> float:
-    model.train(gradient_steps=20, batch_size=batch_size)  # warm-up
-    best = 0.0
+def best_rates(runs: dict[str, tuple[object, bool]], gradient_steps: int, batch_size: int, repeats: int) -> dict[str, float]:
+    """Best gradient steps/s of each ``(model, kernel on)``, the runs interleaved so that load drifts hit all alike."""
+    for model, enabled in runs.values():
+        with kernel(enabled):
+            model.train(gradient_steps=20, batch_size=batch_size)  # warm-up
+    best = dict.fromkeys(runs, 0.0)
     for _ in range(repeats):
-        start = time.perf_counter()
-        model.train(gradient_steps=gradient_steps, batch_size=batch_size)
-        best = max(best, gradient_steps / (time.perf_counter() - start))
+        for name, (model, enabled) in runs.items():
+            with kernel(enabled):
+                start = time.perf_counter()
+                model.train(gradient_steps=gradient_steps, batch_size=batch_size)
+                best[name] = max(best[name], gradient_steps / (time.perf_counter() - start))
     return best
+
+
+@contextlib.contextmanager
+def kernel(enabled: bool) -> Iterator[None]:
+    """Run MQL's context encoders through the compiled kernel (``True``) or ``nn.GRU`` (``False``)."""
+    if enabled:
+        if not native_gru.available():
+            raise SystemExit("The GRU kernel could not be built here (no C compiler?): see sb3_meta/mql/native_gru.py.")
+        yield
+    else:
+        with mock.patch.object(native_gru, "_library", lambda: None):
+            yield
 
 
 def main() -> None:
@@ -46,17 +67,19 @@ def main() -> None:
     common = dict(learning_starts=args.fill, batch_size=args.batch_size, seed=0, device="cpu", policy_kwargs=policy_kwargs)
     td3 = TD3("MlpPolicy", sb3_meta.HalfCheetahVelEnv(seed=0), **common)
     td3.learn(args.fill)
-    td3_rate = steps_per_second(td3, args.gradient_steps, args.batch_size, args.repeats)
-    print(f"SB3 TD3 {args.net_arch}, batch {args.batch_size}: {td3_rate:.1f} gradient steps/s", flush=True)
-    print("| H | GRU | MQL steps/s | TD3 steps/s | MQL time / TD3 time |")
-    print("| --- | --- | --- | --- | --- |")
+    print(f"SB3 TD3 {args.net_arch}, batch {args.batch_size}; MQL with GRU {args.context_size}; best of {args.repeats}")
+    print("| H | MQL steps/s | TD3 steps/s | MQL time / TD3 time | MQL with nn.GRU steps/s | its time / TD3 time |")
+    print("| --- | --- | --- | --- | --- | --- |")
     for length in args.history_length:
         mql = MQL(
             "MlpPolicy", sb3_meta.HalfCheetahVelEnv(seed=0), history_length=length, context_size=args.context_size, **common
         )
         mql.learn(args.fill)
-        rate = steps_per_second(mql, args.gradient_steps, args.batch_size, args.repeats)
-        print(f"| {length} | {args.context_size} | {rate:.1f} | {td3_rate:.1f} | {td3_rate / rate:.2f}x |", flush=True)
+        runs = {"td3": (td3, True), "kernel": (mql, True), "nn.GRU": (mql, False)}
+        rate = best_rates(runs, args.gradient_steps, args.batch_size, args.repeats)
+        cells = [f"{rate['kernel']:.1f}", f"{rate['td3']:.1f}", f"{rate['td3'] / rate['kernel']:.2f}x"]
+        cells += [f"{rate['nn.GRU']:.1f}", f"{rate['td3'] / rate['nn.GRU']:.2f}x"]
+        print(f"| {length} | " + " | ".join(cells) + " |", flush=True)
 
 
 if __name__ == "__main__":

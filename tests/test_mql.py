@@ -349,3 +349,94 @@ def test_fused_contexts_equal_separate_encoders():
     expected = th.autograd.grad(encoders[0](history).sum(), encoders[0].gru.weight_hh_l0)[0]
     th.testing.assert_close(encoders[0].gru.weight_hh_l0.grad, expected, rtol=1e-5, atol=1e-6)
     assert encoders[1].gru.weight_hh_l0.grad is None  # detached
+
+
+def _gru_weights(input_size: int, units: int, seed: int = 0) -> list[th.Tensor]:
+    gru = th.nn.GRU(input_size, units, batch_first=True)
+    th.manual_seed(seed)
+    for weight in gru.parameters():  # larger than the default init, so that the gates saturate in places
+        weight.data.uniform_(-1.0, 1.0)
+    return [gru.weight_ih_l0, gru.weight_hh_l0, gru.bias_ih_l0, gru.bias_hh_l0]
+
+
+@pytest.mark.parametrize("batch, steps, units", [(256, 20, 15), (7, 1, 3), (1, 5, 30), (33, 9, 4)])
+def test_native_gru_equals_nn_gru(batch, steps, units):
+    import shutil
+
+    from sb3_meta.mql import native_gru
+
+    if shutil.which("cc") is None and shutil.which("gcc") is None:
+        pytest.skip("no C compiler: the kernel is not built here (nn.GRU runs instead)")
+    assert native_gru.available()
+    weights = _gru_weights(6, units)
+    history = (2 * th.randn(batch, steps, 6)).requires_grad_()
+    reference = native_gru._reference(history, *weights)
+    native = native_gru.gru_final_hidden(history, *weights)
+    assert native.grad_fn is not None and type(native.grad_fn).__name__ == "_GRUBackward"
+    th.testing.assert_close(native, reference, rtol=1e-5, atol=1e-6)
+    upstream = th.randn_like(reference)
+    expected = th.autograd.grad((reference * upstream).sum(), [history, *weights])
+    got = th.autograd.grad((native * upstream).sum(), [history, *weights])
+    for name, a, b in zip(["history", "weight_ih", "weight_hh", "bias_ih", "bias_hh"], got, expected):
+        # Adam's first steps are about lr * sign(gradient): rounding differences between the two GRUs stay
+        # ~1e-5 after 3 steps (they then grow, ~5e-4 after 30), a wrong gradient moves parameters by ~lr = 1e-3
+        th.testing.assert_close(a, b, rtol=0, atol=2e-4, msg=lambda text, name=name: f"{name}: {text}")
+
+
+def test_native_gru_nan_and_fallbacks():
+    from sb3_meta.mql import native_gru
+
+    weights = _gru_weights(4, 5)
+    history = th.randn(8, 6, 4)
+    history[3, 2, 1] = float("nan")
+    hidden = native_gru.gru_final_hidden(history, *weights)
+    assert th.isnan(hidden[3]).all() and th.isfinite(hidden[[0, 1, 2, 4, 5, 6, 7]]).all()
+    # gradients only where asked (here: the recurrent weight alone), and none through a no-grad call
+    weight_hh = weights[1]
+    (grad,) = th.autograd.grad(native_gru.gru_final_hidden(history[:3], *weights).sum(), [weight_hh])
+    assert grad.shape == weight_hh.shape and th.isfinite(grad).all()
+    with th.no_grad():
+        assert native_gru.gru_final_hidden(history, *weights).grad_fn is None
+    # float64 runs nn.GRU (and second-order gradients work there)
+    doubles = [w.detach().double().requires_grad_() for w in weights]
+    out = native_gru.gru_final_hidden(history[:3].double(), *doubles)
+    assert out.dtype == th.float64 and out.grad_fn is not None and type(out.grad_fn).__name__ != "_GRUBackward"
+    assert th.autograd.gradcheck(lambda *w: native_gru.gru_final_hidden(history[:2, :3].double(), *w), doubles)
+
+
+def test_native_gru_can_be_switched_off():
+    import subprocess
+    import sys
+
+    code = "from sb3_meta.mql import native_gru; print(native_gru.available())"
+    env = {**__import__("os").environ, "SB3_META_NATIVE_GRU": "0"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_mql_updates_equal_with_and_without_the_gru_kernel(monkeypatch):
+    """The same gradient steps from the same state give the same networks whether the kernel or nn.GRU runs
+    (fused target encoders, the actor step's detached critic context, weights to every encoder)."""
+    from sb3_meta.mql import native_gru
+
+    model = navigation_model(history_length=6, context_size=5).learn(120)
+    optimizers = (model.actor.optimizer, model.critic.optimizer)
+    start = (copy.deepcopy(model.policy.state_dict()), [copy.deepcopy(o.state_dict()) for o in optimizers], model._n_updates)
+    results = []
+    for kernel in (True, False):
+        if not kernel:  # back to the same state, then the same steps through nn.GRU
+            monkeypatch.setattr(native_gru, "_library", lambda: None)
+            model.policy.load_state_dict(start[0])
+            for optimizer, state in zip(optimizers, start[1]):
+                optimizer.load_state_dict(copy.deepcopy(state))
+            model._n_updates = start[2]
+        np.random.seed(3)
+        th.manual_seed(3)
+        model.train(gradient_steps=3, batch_size=32)
+        results.append(parameters(model))
+    assert not native_gru.available()  # the second run really ran nn.GRU
+    assert any(not th.equal(a, b) for a, b in zip(start[0].values(), results[0].values()))  # the steps moved them
+    for (name, a), b in zip(results[0].items(), results[1].values()):
+        # Adam's first steps are about lr * sign(gradient): rounding differences between the two GRUs stay
+        # ~1e-5 after 3 steps (they then grow, ~5e-4 after 30), a wrong gradient moves parameters by ~lr = 1e-3
+        th.testing.assert_close(a, b, rtol=0, atol=2e-4, msg=lambda text, name=name: f"{name}: {text}")

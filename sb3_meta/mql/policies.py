@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Sequence
 from typing import Any
 
@@ -14,9 +13,9 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, Flatten
 from stable_baselines3.common.type_aliases import Schedule
 from stable_baselines3.td3.policies import Actor, TD3Policy
 from torch import nn
-from torch.func import functional_call
 
 from sb3_meta.mql.buffers import history_dim
+from sb3_meta.mql.native_gru import gru_final_hidden
 
 __all__ = ["ContextActor", "ContextCritic", "ContextEncoder", "MQLPolicy", "MlpPolicy", "fused_contexts"]
 
@@ -24,7 +23,8 @@ __all__ = ["ContextActor", "ContextCritic", "ContextEncoder", "MQLPolicy", "MlpP
 class ContextEncoder(nn.Module):
     """A GRU over a history window ``(B, H, F)``; the context ``z`` is its final hidden state ``(B, hidden_size)``.
 
-    Zero padding before an episode's start is run through the GRU like any other input.
+    Zero padding before an episode's start is run through the GRU like any other input. On CPU the recurrence
+    runs in a compiled kernel (:func:`~sb3_meta.mql.native_gru.gru_final_hidden`), equal to ``nn.GRU``.
 
     :param input_dim: size ``F`` of one history element
     :param hidden_size: size of ``z``
@@ -35,8 +35,9 @@ class ContextEncoder(nn.Module):
         self.gru = nn.GRU(input_dim, hidden_size, batch_first=True)
 
     def forward(self, history: th.Tensor) -> th.Tensor:
-        _, hidden = self.gru(history)
-        return hidden[-1]
+        gru = self.gru
+        weights: list[th.Tensor] = [gru.weight_ih_l0, gru.weight_hh_l0, gru.bias_ih_l0, gru.bias_hh_l0]  # type: ignore[list-item]
+        return gru_final_hidden(history, *weights)
 
 
 def fused_contexts(
@@ -69,17 +70,8 @@ def fused_contexts(
     weight_hh = th.cat([th.block_diag(*gate_rows(1, gate)) for gate in range(3)])
     bias_ih = th.cat([row for gate in range(3) for row in gate_rows(2, gate)])
     bias_hh = th.cat([row for gate in range(3) for row in gate_rows(3, gate)])
-    initial = history.new_zeros(1, history.shape[0], sum(sizes))
-    stacked = _stacked_gru(grus[0].input_size, sum(sizes))
-    stacked_weights = {"weight_ih_l0": weight_ih, "weight_hh_l0": weight_hh, "bias_ih_l0": bias_ih, "bias_hh_l0": bias_hh}
-    _, hidden = functional_call(stacked, stacked_weights, (history, initial))
-    return list(th.split(hidden[-1], sizes, dim=1))
-
-
-@functools.cache
-def _stacked_gru(input_size: int, hidden_size: int) -> nn.GRU:
-    """A GRU module of the stacked size, run with the stacked weights through ``torch.func.functional_call``."""
-    return nn.GRU(input_size, hidden_size, batch_first=True)
+    hidden = gru_final_hidden(history, weight_ih, weight_hh, bias_ih, bias_hh)
+    return list(th.split(hidden, sizes, dim=1))
 
 
 class ContextActor(Actor):

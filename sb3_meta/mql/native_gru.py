@@ -1,0 +1,196 @@
+"""The final hidden state of a one-layer GRU, with a compiled CPU kernel for the recurrence.
+
+On CPU, ``nn.GRU`` over MQL's windows (batch 256, ``H = 20``, 15 units) is bound by the ~20 small tensor
+operations of each time step, forward and backward: they took about half of an MQL gradient step.
+:func:`gru_final_hidden` runs the recurrence in ``gru_kernel.c`` instead (one call forward, one backward;
+the input projections and the weight gradients stay single torch matrix products), with the same equations
+and results equal to ``nn.GRU``'s to float32 rounding (``tests/test_mql.py`` checks values and gradients).
+
+The kernel is compiled on first use with the system C compiler (``$CC``, else ``cc``) into
+``$SB3_META_CACHE_DIR`` (default ``~/.cache/sb3_meta``), for the machine it runs on. Without a compiler,
+for tensors that are not float32 on CPU (CUDA, float64), or with ``SB3_META_NATIVE_GRU=0``, the same
+function runs ``nn.GRU``.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import hashlib
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+import warnings
+from pathlib import Path
+from typing import Any
+
+import torch as th
+from torch import nn
+from torch.autograd.function import once_differentiable
+from torch.func import functional_call
+
+__all__ = ["available", "gru_final_hidden"]
+
+_SOURCE = Path(__file__).with_name("gru_kernel.c")
+# IEEE semantics kept (no -ffast-math); -fno-trapping-math only lets the compiler vectorise the clamps.
+_FLAGS = ("-O3", "-fno-trapping-math", "-shared", "-fPIC")
+
+
+def available() -> bool:
+    """Whether the compiled kernel is in use for float32 CPU tensors (compiles it on the first call)."""
+    return _library() is not None
+
+
+def gru_final_hidden(
+    history: th.Tensor, weight_ih: th.Tensor, weight_hh: th.Tensor, bias_ih: th.Tensor, bias_hh: th.Tensor
+) -> th.Tensor:
+    """The final hidden state ``(B, U)`` of a one-layer GRU started from zeros over ``history (B, T, F)``.
+
+    The weights are ``nn.GRU``'s (``weight_ih_l0 (3U, F)``, ``weight_hh_l0 (3U, U)``, ``bias_ih_l0``,
+    ``bias_hh_l0``); gradients flow to every argument that requires them (first order only on the
+    compiled path).
+    """
+    tensors = (history, weight_ih, weight_hh, bias_ih, bias_hh)
+    native = (
+        history.dim() == 3
+        and history.shape[0] > 0
+        and history.shape[1] > 0
+        and all(t.device.type == "cpu" and t.dtype == th.float32 for t in tensors)
+        and _library() is not None
+    )
+    if not native:
+        return _reference(*tensors)
+    return _GRU.apply(*tensors)
+
+
+def _reference(
+    history: th.Tensor, weight_ih: th.Tensor, weight_hh: th.Tensor, bias_ih: th.Tensor, bias_hh: th.Tensor
+) -> th.Tensor:
+    """``nn.GRU`` with the given weights (``torch.func.functional_call`` on a module of that size)."""
+    module = _module(history.shape[-1], weight_hh.shape[1])
+    weights = {"weight_ih_l0": weight_ih, "weight_hh_l0": weight_hh, "bias_ih_l0": bias_ih, "bias_hh_l0": bias_hh}
+    initial = history.new_zeros(1, history.shape[0], weight_hh.shape[1])
+    _, hidden = functional_call(module, weights, (history, initial))
+    return hidden[-1]
+
+
+@functools.cache
+def _module(input_size: int, hidden_size: int) -> nn.GRU:
+    return nn.GRU(input_size, hidden_size, batch_first=True)
+
+
+class _GRU(th.autograd.Function):
+    """The final hidden state of a GRU over ``history (B, T, F)``, with the recurrence in the compiled kernel.
+
+    The kernel's layouts put the batch last, ``(T, 3U, B)``: the input projections of all steps are one
+    batched product straight into that layout (``history`` is read through a permuted view, not copied),
+    and so are the input weights' gradients on the way back.
+    """
+
+    @staticmethod
+    def forward(  # type: ignore[override]
+        ctx: Any, history: th.Tensor, weight_ih: th.Tensor, weight_hh: th.Tensor, bias_ih: th.Tensor, bias_hh: th.Tensor
+    ) -> th.Tensor:
+        library = _library()
+        assert library is not None
+        batch, steps, _ = history.shape
+        gates, units = weight_hh.shape
+        x = history.detach().permute(1, 2, 0)  # (T, F, B) view
+        weight_ih, weight_hh, bias_ih, bias_hh = (t.detach().contiguous() for t in (weight_ih, weight_hh, bias_ih, bias_hh))
+        inputs = th.baddbmm(bias_ih.view(1, gates, 1), weight_ih.expand(steps, -1, -1), x)  # (T, 3U, B)
+        hidden = history.new_empty(units, steps + 1, batch)
+        saved = history.new_empty(steps, 4 * units, batch)
+        scratch = history.new_empty(gates, batch)
+        library.gru_forward(batch, steps, units, *(t.data_ptr() for t in (inputs, weight_hh, bias_hh, hidden, saved, scratch)))
+        ctx.save_for_backward(history, weight_ih, weight_hh, hidden, saved)
+        return hidden[:, steps].t().contiguous()
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx: Any, grad_hidden: th.Tensor) -> tuple[th.Tensor | None, ...]:  # type: ignore[override]
+        library = _library()
+        assert library is not None
+        history, weight_ih, weight_hh, hidden, saved = ctx.saved_tensors
+        units, steps, batch = hidden.shape[0], hidden.shape[1] - 1, hidden.shape[2]
+        carry = grad_hidden.t().contiguous()
+        scratch = carry.new_empty(units, batch)
+        grad_inputs = carry.new_empty(steps, 3 * units, batch)  # of x W_ih^T + b_ih
+        grad_recurrent = carry.new_empty(3 * units, steps * batch)  # of h W_hh^T + b_hh, laid out (3U, T, B)
+        library.gru_backward(
+            batch,
+            steps,
+            units,
+            *(t.data_ptr() for t in (weight_hh, hidden, saved, carry, scratch, grad_inputs, grad_recurrent)),
+        )
+        need = ctx.needs_input_grad
+        grad_history = th.bmm(weight_ih.t().expand(steps, -1, -1), grad_inputs).permute(2, 0, 1) if need[0] else None
+        grad_weight_ih = th.bmm(grad_inputs, history.transpose(0, 1)).sum(0) if need[1] else None
+        grad_weight_hh = grad_recurrent @ hidden[:, :steps].reshape(units, -1).t() if need[2] else None
+        grad_bias_ih = grad_inputs.sum((0, 2)) if need[3] else None
+        grad_bias_hh = grad_recurrent.sum(1) if need[4] else None
+        return grad_history, grad_weight_ih, grad_weight_hh, grad_bias_ih, grad_bias_hh
+
+
+@functools.cache
+def _library() -> ctypes.CDLL | None:
+    if os.environ.get("SB3_META_NATIVE_GRU", "1") == "0":
+        return None
+    compiler = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+    if compiler is None:
+        warnings.warn("sb3_meta: no C compiler found, MQL's context encoders run nn.GRU (slower on CPU).", stacklevel=3)
+        return None
+    try:
+        path = _build(compiler)
+        library = ctypes.CDLL(str(path))
+    except (OSError, subprocess.SubprocessError) as error:
+        warnings.warn(f"sb3_meta: could not build the GRU kernel ({error}); MQL's context encoders run nn.GRU.", stacklevel=3)
+        return None
+    size, pointer = ctypes.c_long, ctypes.c_void_p
+    library.gru_forward.argtypes = [size] * 3 + [pointer] * 6
+    library.gru_backward.argtypes = [size] * 3 + [pointer] * 7
+    library.gru_forward.restype = library.gru_backward.restype = None
+    return library
+
+
+def _build(compiler: str) -> Path:
+    """Compile the kernel for this machine into the cache (once per source, flags, compiler and CPU)."""
+    source = _SOURCE.read_bytes()
+    flags = [*_FLAGS, "-march=native"]
+    key = hashlib.sha256(b"\0".join([source, " ".join(flags).encode(), compiler.encode(), _cpu_identity()]))
+    name = f"gru_kernel-{key.hexdigest()[:16]}.so"
+    for directory in _cache_dirs():
+        path = directory / name
+        if path.exists():
+            return path
+        try:
+            directory.mkdir(parents=True, exist_ok=True)
+            partial = directory / f"{name}.{os.getpid()}.partial"
+            for attempt in (flags, list(_FLAGS)):  # without -march=native where the compiler refuses it
+                result = subprocess.run(
+                    [compiler, *attempt, "-o", str(partial), str(_SOURCE), "-lm"], capture_output=True, timeout=120
+                )
+                if result.returncode == 0:
+                    os.replace(partial, path)  # atomic: concurrent builders (test workers) never see half a file
+                    return path
+        except OSError:
+            continue  # not writable: try the next directory
+        raise subprocess.SubprocessError(result.stderr.decode(errors="replace").strip()[-500:])
+    raise OSError("no writable cache directory for the GRU kernel")
+
+
+def _cache_dirs() -> list[Path]:
+    configured = os.environ.get("SB3_META_CACHE_DIR")
+    home_cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "sb3_meta"
+    user = getattr(os, "getuid", lambda: 0)()
+    return [Path(configured)] if configured else [home_cache, Path(tempfile.gettempdir()) / f"sb3_meta-{user}"]
+
+
+def _cpu_identity() -> bytes:
+    """What -march=native depends on: the CPU's model and feature flags (Linux), else the platform's name."""
+    try:
+        lines = Path("/proc/cpuinfo").read_text().splitlines()
+        return "\n".join(sorted({line for line in lines if line.startswith(("model name", "flags"))})).encode()
+    except OSError:
+        return f"{platform.machine()} {platform.processor()}".encode()
