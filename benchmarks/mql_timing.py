@@ -21,7 +21,8 @@ import torch as th
 from stable_baselines3 import TD3
 
 import sb3_meta
-from sb3_meta.mql import MQL, native_gru
+from sb3_meta.mql import MQL, ContextEncoder, native_gru
+from sb3_meta.mql.policies import fused_contexts
 
 
 def best_rates(runs: dict[str, tuple[object, bool]], gradient_steps: int, batch_size: int, repeats: int) -> dict[str, float]:
@@ -49,6 +50,33 @@ def kernel(enabled: bool) -> Iterator[None]:
     else:
         with mock.patch.object(native_gru, "_library", lambda: None):
             yield
+
+
+def gru_milliseconds(batch: int, length: int, units: int, input_dim: int, n_encoders: int, repeats: int) -> dict[str, float]:
+    """The context encoders alone (one, or several fused into one call as MQL's targets and actor step are):
+    best ms of a forward + backward pass and of a gradient-free forward, with the kernel and with nn.GRU."""
+    encoders = [ContextEncoder(input_dim, units) for _ in range(n_encoders)]
+    history = th.randn(batch, length, input_dim)
+
+    def contexts() -> th.Tensor:
+        return encoders[0](history) if n_encoders == 1 else th.cat(fused_contexts(encoders, history), dim=1)
+
+    times: dict[str, float] = {}
+    for enabled in (True, False):
+        name = "kernel" if enabled else "nn.GRU"
+        with kernel(enabled):
+            for label, grad in (("forward + backward", True), ("forward", False)):
+                best = float("inf")
+                for _ in range(repeats + 1):  # the first round warms up
+                    start = time.perf_counter()
+                    for _ in range(20):
+                        with th.set_grad_enabled(grad):
+                            hidden = contexts()
+                        if grad:
+                            hidden.sum().backward()
+                    best = min(best, (time.perf_counter() - start) / 20 * 1e3)
+                times[f"{name} {label}"] = best
+    return times
 
 
 def main() -> None:
@@ -80,6 +108,17 @@ def main() -> None:
         cells = [f"{rate['kernel']:.1f}", f"{rate['td3']:.1f}", f"{rate['td3'] / rate['kernel']:.2f}x"]
         cells += [f"{rate['nn.GRU']:.1f}", f"{rate['td3'] / rate['nn.GRU']:.2f}x"]
         print(f"| {length} | " + " | ".join(cells) + " |", flush=True)
+    input_dim = mql.policy.history_dim
+    print(f"\nContext encoders alone, batch {args.batch_size}, {input_dim} inputs, ms, best of {args.repeats} x 20 calls")
+    print("(2 encoders: fused into one call, as MQL's two targets and its actor step's actor + critic encoders are)")
+    print("| H | encoders | kernel fwd+bwd | nn.GRU fwd+bwd | kernel fwd | nn.GRU fwd |")
+    print("| --- | --- | --- | --- | --- | --- |")
+    for length in args.history_length:
+        for n_encoders in (1, 2):
+            ms = gru_milliseconds(args.batch_size, length, args.context_size, input_dim, n_encoders, args.repeats)
+            cells = [f"{ms[key]:.2f}" for key in ("kernel forward + backward", "nn.GRU forward + backward")]
+            cells += [f"{ms[key]:.2f}" for key in ("kernel forward", "nn.GRU forward")]
+            print(f"| {length} | {n_encoders} x {args.context_size} | " + " | ".join(cells) + " |", flush=True)
 
 
 if __name__ == "__main__":

@@ -342,13 +342,14 @@ def test_fused_contexts_equal_separate_encoders():
     th.manual_seed(0)
     encoders = [ContextEncoder(5, 3), ContextEncoder(5, 4)]
     history = th.randn(6, 7, 5)
-    fused = fused_contexts(encoders, history, detach=[False, True])
+    fused = fused_contexts(encoders, history)
     for encoder, z in zip(encoders, fused):
         th.testing.assert_close(z, encoder(history), rtol=1e-5, atol=1e-6)
-    fused[0].sum().backward()
-    expected = th.autograd.grad(encoders[0](history).sum(), encoders[0].gru.weight_hh_l0)[0]
-    th.testing.assert_close(encoders[0].gru.weight_hh_l0.grad, expected, rtol=1e-5, atol=1e-6)
-    assert encoders[1].gru.weight_hh_l0.grad is None  # detached
+    (fused[0].sum() + 2 * fused[1].sum()).backward()
+    for scale, encoder in zip((1, 2), encoders):
+        expected = th.autograd.grad(scale * encoder(history).sum(), list(encoder.gru.parameters()))
+        for parameter, grad in zip(encoder.gru.parameters(), expected):
+            th.testing.assert_close(parameter.grad, grad, rtol=1e-5, atol=1e-6)
 
 
 def _gru_weights(input_size: int, units: int, seed: int = 0) -> list[th.Tensor]:

@@ -423,12 +423,10 @@ class MQL(MQLAdaptationMixin, AtomicSaveLoadMixin, TD3):
         self.critic.optimizer.step()
         actor_loss_value = None
         if self._n_updates % self.policy_delay == 0:
-            actor_z = critic_z = None
-            if fused:  # actor (with gradient) and critic (without) contexts in one GRU call
-                encoders = [self.actor.context_encoder, self.critic.context_encoder]
-                actor_z, critic_z = fused_contexts(encoders, data.histories, detach=[False, True])  # type: ignore[arg-type]
-            actions = self.actor(data.observations, data.histories, actor_z)
-            q_actor = self.critic.q1_forward(data.observations, actions, data.histories, critic_z)
+            # separate encoder calls: the critic's context needs no backward pass (fusing it with the actor's
+            # would back-propagate through both)
+            actions = self.actor(data.observations, data.histories)
+            q_actor = self.critic.q1_forward(data.observations, actions, data.histories)
             actor_loss = -(q_actor if weights is None else weights * q_actor).mean()
             if proximal > 0:
                 actor_loss = actor_loss + proximal * self.theta_meta.squared_distance(self.actor, "actor")

@@ -40,28 +40,22 @@ class ContextEncoder(nn.Module):
         return gru_final_hidden(history, *weights)
 
 
-def fused_contexts(
-    encoders: Sequence[ContextEncoder], history: th.Tensor, detach: Sequence[bool] | None = None
-) -> list[th.Tensor]:
-    """The contexts of several encoders on the same history, computed by one GRU call.
+def fused_contexts(encoders: Sequence[ContextEncoder], history: th.Tensor) -> list[th.Tensor]:
+    """The contexts of several encoders on the same history, computed by one GRU call (MQL's two targets).
 
     The GRUs are stacked into one whose recurrent weights are block-diagonal, so each block sees only its
-    own hidden units: the outputs equal separate calls, while the per-time-step overhead (which dominates
-    a small GRU on CPU) is paid once. Gradients flow to every encoder not marked in ``detach``.
+    own hidden units: the outputs equal separate calls, while the per-call overhead is paid once.
+    Gradients flow to every encoder.
 
     :param encoders: context encoders with inputs of the same size
     :param history: ``(B, H, F)``
-    :param detach: per encoder, whether to cut its gradient
     """
-    detach = detach or [False] * len(encoders)
     grus = [encoder.gru for encoder in encoders]
     sizes = [gru.hidden_size for gru in grus]
-
-    def weights(gru: nn.GRU, cut: bool) -> list[th.Tensor]:
-        tensors: list[th.Tensor] = [gru.weight_ih_l0, gru.weight_hh_l0, gru.bias_ih_l0, gru.bias_hh_l0]  # type: ignore[list-item]
-        return [t.detach() for t in tensors] if cut else tensors
-
-    params = [weights(gru, cut) for gru, cut in zip(grus, detach)]
+    params: list[list[th.Tensor]] = [
+        [gru.weight_ih_l0, gru.weight_hh_l0, gru.bias_ih_l0, gru.bias_hh_l0]  # type: ignore[list-item]
+        for gru in grus
+    ]
 
     def gate_rows(index: int, gate: int) -> list[th.Tensor]:  # rows of gate (r, z, n) of every encoder
         return [p[index][gate * size : (gate + 1) * size] for p, size in zip(params, sizes)]
