@@ -405,14 +405,27 @@ def test_native_gru_nan_and_fallbacks():
     assert th.autograd.gradcheck(lambda *w: native_gru.gru_final_hidden(history[:2, :3].double(), *w), doubles)
 
 
-def test_native_gru_can_be_switched_off():
+@pytest.mark.parametrize("setting", ["switched off", "no compiler"])
+def test_native_gru_falls_back_to_nn_gru(setting, tmp_path):
+    import os
     import subprocess
     import sys
 
-    code = "from sb3_meta.mql import native_gru; print(native_gru.available())"
-    env = {**__import__("os").environ, "SB3_META_NATIVE_GRU": "0"}
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    code = (
+        "import warnings, torch as th; warnings.simplefilter('always')\n"
+        "from sb3_meta.mql import native_gru\n"
+        "gru = th.nn.GRU(3, 4, batch_first=True); x = th.randn(5, 6, 3)\n"
+        "w = [gru.weight_ih_l0, gru.weight_hh_l0, gru.bias_ih_l0, gru.bias_hh_l0]\n"
+        "assert th.equal(native_gru.gru_final_hidden(x, *w), gru(x)[1][0])\n"
+        "print(native_gru.available())"
+    )
+    env = {**os.environ, "SB3_META_CACHE_DIR": str(tmp_path)}
+    env.update({"SB3_META_NATIVE_GRU": "0"} if setting == "switched off" else {"CC": str(tmp_path / "no-such-cc")})
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "False"
+    assert ("could not build the GRU kernel" in out.stderr) == (setting == "no compiler")
+    assert not list(tmp_path.glob("*.so"))
 
 
 def test_mql_updates_equal_with_and_without_the_gru_kernel(monkeypatch):

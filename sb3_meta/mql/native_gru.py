@@ -19,6 +19,7 @@ import functools
 import hashlib
 import os
 import platform
+import shlex
 import shutil
 import subprocess
 import tempfile
@@ -137,8 +138,9 @@ class _GRU(th.autograd.Function):
 def _library() -> ctypes.CDLL | None:
     if os.environ.get("SB3_META_NATIVE_GRU", "1") == "0":
         return None
-    compiler = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
-    if compiler is None:
+    found = shutil.which("cc") or shutil.which("gcc")
+    compiler = shlex.split(os.environ["CC"]) if os.environ.get("CC") else [found] if found else None
+    if not compiler:
         warnings.warn("sb3_meta: no C compiler found, MQL's context encoders run nn.GRU (slower on CPU).", stacklevel=3)
         return None
     try:
@@ -154,37 +156,48 @@ def _library() -> ctypes.CDLL | None:
     return library
 
 
-def _build(compiler: str) -> Path:
+def _build(compiler: list[str]) -> Path:
     """Compile the kernel for this machine into the cache (once per source, flags, compiler and CPU)."""
     source = _SOURCE.read_bytes()
     flags = [*_FLAGS, "-march=native"]
-    key = hashlib.sha256(b"\0".join([source, " ".join(flags).encode(), compiler.encode(), _cpu_identity()]))
+    key = hashlib.sha256(b"\0".join([source, " ".join(flags + compiler).encode(), _cpu_identity()]))
     name = f"gru_kernel-{key.hexdigest()[:16]}.so"
-    for directory in _cache_dirs():
-        path = directory / name
-        if path.exists():
+    directory = _cache_dir()
+    path = directory / name
+    if path.exists():
+        return path
+    partial = directory / f"{name}.{os.getpid()}.partial"
+    errors = ""
+    for attempt in (flags, list(_FLAGS)):  # without -march=native where the compiler refuses it
+        command = [*compiler, *attempt, "-o", str(partial), str(_SOURCE), "-lm"]
+        result = subprocess.run(command, capture_output=True, timeout=120)
+        if result.returncode == 0:
+            os.replace(partial, path)  # atomic: concurrent builders (test workers) never see half a file
             return path
+        errors = result.stderr.decode(errors="replace").strip()
+    raise subprocess.SubprocessError(f"{' '.join(compiler)} failed: {errors[-500:]}")
+
+
+def _cache_dir() -> Path:
+    """``$SB3_META_CACHE_DIR``, else ``~/.cache/sb3_meta`` (``$XDG_CACHE_HOME``), else a folder in the temp dir."""
+    configured = os.environ.get("SB3_META_CACHE_DIR")
+    user = getattr(os, "getuid", lambda: 0)()
+    candidates = (
+        [Path(configured)]
+        if configured
+        else [
+            Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "sb3_meta",
+            Path(tempfile.gettempdir()) / f"sb3_meta-{user}",
+        ]
+    )
+    for directory in candidates:
         try:
             directory.mkdir(parents=True, exist_ok=True)
-            partial = directory / f"{name}.{os.getpid()}.partial"
-            for attempt in (flags, list(_FLAGS)):  # without -march=native where the compiler refuses it
-                result = subprocess.run(
-                    [compiler, *attempt, "-o", str(partial), str(_SOURCE), "-lm"], capture_output=True, timeout=120
-                )
-                if result.returncode == 0:
-                    os.replace(partial, path)  # atomic: concurrent builders (test workers) never see half a file
-                    return path
         except OSError:
-            continue  # not writable: try the next directory
-        raise subprocess.SubprocessError(result.stderr.decode(errors="replace").strip()[-500:])
-    raise OSError("no writable cache directory for the GRU kernel")
-
-
-def _cache_dirs() -> list[Path]:
-    configured = os.environ.get("SB3_META_CACHE_DIR")
-    home_cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "sb3_meta"
-    user = getattr(os, "getuid", lambda: 0)()
-    return [Path(configured)] if configured else [home_cache, Path(tempfile.gettempdir()) / f"sb3_meta-{user}"]
+            continue
+        if os.access(directory, os.W_OK):
+            return directory
+    raise OSError(f"no writable cache folder for the GRU kernel among {[str(c) for c in candidates]}")
 
 
 def _cpu_identity() -> bytes:
