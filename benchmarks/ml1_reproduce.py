@@ -67,8 +67,12 @@ READING: dict[str, str] = {
         "layer adapted), seed 0 for 30 iterations (3M env steps, 29 min beside another run): 0.20 before and 0.885 "
         "after one step on the held-out goals, just short of 0.9 in our protocol, and 1.00 in MetaWorld's. Its "
         "training-batch success after one step first reached 0.9 at iteration 11 like MAML's but stayed noisier "
-        "(0.74-0.94 over the last 10 iterations, against MAML's 0.9-1.0). One seed at 3M steps does not tell whether "
-        "adapting the head alone caps it here or more iterations would close the gap; that run did not fit."
+        "(0.74-0.94 over the last 10 iterations, against MAML's 0.9-1.0). ANIL seed 1 (30 iterations, 3M env steps, "
+        "41 min beside another run, 2026-12-18): 0.505 before and 0.99 after one step, 1.00 in MetaWorld's evaluation, "
+        "so the target is met by that seed in both protocols; its training-batch success after one step reached 0.9 "
+        "at iteration 9 and was 1.00 over each of the last 10. Its meta-policy already solves half the goals before "
+        "the step (seed 0's a fifth): the two seeds found different meta-policies at the same budget, and seed 0's "
+        "0.885 is a seed falling just short, not a limit of adapting the head alone."
     ),
     "ml1_push": (
         "Reading: one seed of MAML, 36 meta-iterations (3.6M env steps, 57 min beside another run), 1.2% of the "
