@@ -360,7 +360,7 @@ def _gru_weights(input_size: int, units: int, seed: int = 0) -> list[th.Tensor]:
     return [gru.weight_ih_l0, gru.weight_hh_l0, gru.bias_ih_l0, gru.bias_hh_l0]
 
 
-@pytest.mark.parametrize("batch, steps, units", [(256, 20, 15), (7, 1, 3), (1, 5, 30), (33, 9, 4)])
+@pytest.mark.parametrize("batch, steps, units", [(256, 20, 15), (7, 1, 3), (1, 5, 30), (33, 9, 4), (3, 4, 1)])
 def test_native_gru_equals_nn_gru(batch, steps, units):
     import shutil
 
@@ -376,8 +376,10 @@ def test_native_gru_equals_nn_gru(batch, steps, units):
     assert native.grad_fn is not None and type(native.grad_fn).__name__ == "_GRUBackward"
     th.testing.assert_close(native, reference, rtol=1e-5, atol=1e-6)
     upstream = th.randn_like(reference)
-    expected = th.autograd.grad((reference * upstream).sum(), [history, *weights])
-    got = th.autograd.grad((native * upstream).sum(), [history, *weights])
+    expected = th.autograd.grad(reference, [history, *weights], grad_outputs=upstream)
+    kept = upstream.clone()
+    got = th.autograd.grad(native, [history, *weights], grad_outputs=upstream)
+    assert th.equal(upstream, kept)  # the kernel's backward works on its own copy of the incoming gradient
     for name, a, b in zip(["history", "weight_ih", "weight_hh", "bias_ih", "bias_hh"], got, expected):
         # Adam's first steps are about lr * sign(gradient): rounding differences between the two GRUs stay
         # ~1e-5 after 3 steps (they then grow, ~5e-4 after 30), a wrong gradient moves parameters by ~lr = 1e-3
@@ -389,6 +391,16 @@ def test_native_gru_nan_and_fallbacks():
 
     weights = _gru_weights(4, 5)
     history = th.randn(8, 6, 4)
+    # a non-contiguous window (every other step of a longer one) gives what its contiguous copy gives
+    longer = th.randn(8, 12, 4)
+    th.testing.assert_close(
+        native_gru.gru_final_hidden(longer[:, ::2], *weights), native_gru._reference(longer[:, ::2].contiguous(), *weights)
+    )
+    # wrong shapes are refused before any pointer reaches the kernel
+    short_hh, narrow_ih, short_bias = weights[1][:-1], weights[0][:, :3], weights[3][:6]
+    for bad in ([weights[0], short_hh, *weights[2:]], [narrow_ih, *weights[1:]], [*weights[:3], short_bias]):
+        with pytest.raises(ValueError, match="gru_final_hidden needs"):
+            native_gru.gru_final_hidden(history, *bad)
     history[3, 2, 1] = float("nan")
     hidden = native_gru.gru_final_hidden(history, *weights)
     assert th.isnan(hidden[3]).all() and th.isfinite(hidden[[0, 1, 2, 4, 5, 6, 7]]).all()

@@ -4,7 +4,7 @@
  *
  * Per step: gh = h W_hh^T + b_hh, r = s(gi_r + gh_r), z = s(gi_z + gh_z), n = tanh(gi_n + r * gh_n),
  * h' = (1 - z) n + z h, with s the logistic function and h_0 = 0 (the equations of torch.nn.GRU).
- * Compiled with IEEE semantics (no -ffast-math), so a NaN in the input comes out as NaN.
+ * Compiled without -ffast-math (FMA contraction allowed): a NaN in the input comes out as NaN.
  */
 #include <math.h>
 #include <stdint.h>
@@ -12,14 +12,19 @@
 
 /* exp(x) for float, written so that loops calling it vectorize without -ffast-math: clamp, x = n ln2 + r with
  * |r| <= ln2 / 2, a degree-6 Taylor polynomial for exp(r) (relative error < 2e-7), and 2^n from the exponent
- * bits. NaN stays NaN (the clamps are comparisons that NaN fails). */
+ * bits. The integer n is read from the bits of the rounding sum in unsigned arithmetic (defined for every input,
+ * NaN included: NaN fails both clamps, its p is NaN and so is the result). */
 static inline float exp_(float x) {
+    const float shift = 12582912.0f; /* 1.5 * 2^23: adding it rounds to an integer kept in the low mantissa bits */
     x = x > 88.0f ? 88.0f : x;
     x = x < -87.0f ? -87.0f : x;
-    float n = (x * 1.44269504f + 12582912.0f) - 12582912.0f; /* round to nearest */
+    float rounded = x * 1.44269504f + shift;
+    float n = rounded - shift;
     float r = x - n * 0.693145752f - n * 1.42860677e-6f;
     float p = 1.0f + r * (1.0f + r * (0.5f + r * (0.166666672f + r * (0.0416666679f + r * (0.00833333377f + r * 0.00138888892f)))));
-    int32_t bits = ((int32_t)n + 127) << 23;
+    uint32_t rounded_bits, shift_bits = 0x4B400000u; /* the bits of shift */
+    memcpy(&rounded_bits, &rounded, sizeof rounded_bits);
+    uint32_t bits = (rounded_bits - shift_bits + 127u) << 23; /* (n + 127) << 23, n in [-126, 127] after the clamps */
     float scale;
     memcpy(&scale, &bits, sizeof scale);
     return p * scale;
@@ -28,7 +33,8 @@ static inline float exp_(float x) {
 /* Layouts put the batch last so that every inner loop runs over B contiguous floats.
  * gi: (T, 3U, B) input projections x W_ih^T + b_ih; w_hh: (3U, U); b_hh: (3U); gh: (3U, B) scratch.
  * hs: (U, T + 1, B) hidden states, hs[:, 0] = 0; saved: (T, 4U, B) = r, z, n, gh_n of each step.
- * Zero recurrent weights are skipped (the block-diagonal weights of fused encoders are mostly zeros). */
+ * Zero recurrent weights are skipped (the block-diagonal weights of fused encoders are mostly zeros), so a NaN in
+ * one hidden unit does not reach units that only a zero weight connects it to (nn.GRU's 0 * NaN would). */
 void gru_forward(long B, long T, long U, const float *restrict gi, const float *restrict w_hh,
                  const float *restrict b_hh, float *restrict hs, float *restrict saved, float *restrict gh) {
     long G = 3 * U, S = (T + 1) * B; /* S: stride of a hidden unit in hs */

@@ -14,6 +14,7 @@ function runs ``nn.GRU``.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import functools
 import hashlib
@@ -35,13 +36,27 @@ from torch.func import functional_call
 __all__ = ["available", "gru_final_hidden"]
 
 _SOURCE = Path(__file__).with_name("gru_kernel.c")
-# IEEE semantics kept (no -ffast-math); -fno-trapping-math only lets the compiler vectorise the clamps.
+# No -ffast-math (NaN must stay NaN); -fno-trapping-math only lets the compiler vectorise the clamps of exp.
 _FLAGS = ("-O3", "-fno-trapping-math", "-shared", "-fPIC")
 
 
 def available() -> bool:
     """Whether the compiled kernel is in use for float32 CPU tensors (compiles it on the first call)."""
     return _library() is not None
+
+
+def kernel_applies(
+    history: th.Tensor, weight_ih: th.Tensor, weight_hh: th.Tensor, bias_ih: th.Tensor, bias_hh: th.Tensor
+) -> bool:
+    """Whether :func:`gru_final_hidden` runs these tensors through the kernel (float32 on CPU, kernel built)."""
+    tensors = (history, weight_ih, weight_hh, bias_ih, bias_hh)
+    return (
+        history.dim() == 3
+        and history.shape[0] > 0
+        and history.shape[1] > 0
+        and all(t.device.type == "cpu" and t.dtype == th.float32 for t in tensors)
+        and _library() is not None
+    )
 
 
 def gru_final_hidden(
@@ -54,14 +69,20 @@ def gru_final_hidden(
     compiled path).
     """
     tensors = (history, weight_ih, weight_hh, bias_ih, bias_hh)
-    native = (
+    gates = weight_hh.shape[0] if weight_hh.dim() == 2 else -1
+    shapes_ok = (
         history.dim() == 3
-        and history.shape[0] > 0
-        and history.shape[1] > 0
-        and all(t.device.type == "cpu" and t.dtype == th.float32 for t in tensors)
-        and _library() is not None
+        and weight_hh.dim() == 2
+        and gates == 3 * weight_hh.shape[1]
+        and tuple(weight_ih.shape) == (gates, history.shape[-1])
+        and tuple(bias_ih.shape) == tuple(bias_hh.shape) == (gates,)
     )
-    if not native:
+    if not shapes_ok:
+        raise ValueError(
+            "gru_final_hidden needs history (B, T, F), weight_ih (3U, F), weight_hh (3U, U), biases (3U,); got "
+            + ", ".join(str(tuple(t.shape)) for t in tensors)
+        )
+    if not kernel_applies(*tensors):
         return _reference(*tensors)
     return _GRU.apply(*tensors)
 
@@ -79,7 +100,8 @@ def _reference(
 
 @functools.cache
 def _module(input_size: int, hidden_size: int) -> nn.GRU:
-    return nn.GRU(input_size, hidden_size, batch_first=True)
+    with th.random.fork_rng(devices=[]):  # its own initial weights are never used: leave the global RNG alone
+        return nn.GRU(input_size, hidden_size, batch_first=True)
 
 
 class _GRU(th.autograd.Function):
@@ -115,7 +137,7 @@ class _GRU(th.autograd.Function):
         assert library is not None
         history, weight_ih, weight_hh, hidden, saved = ctx.saved_tensors
         units, steps, batch = hidden.shape[0], hidden.shape[1] - 1, hidden.shape[2]
-        carry = grad_hidden.t().contiguous()
+        carry = grad_hidden.t().clone(memory_format=th.contiguous_format)  # the kernel overwrites it
         scratch = carry.new_empty(units, batch)
         grad_inputs = carry.new_empty(steps, 3 * units, batch)  # of x W_ih^T + b_ih
         grad_recurrent = carry.new_empty(3 * units, steps * batch)  # of h W_hh^T + b_hh, laid out (3U, T, B)
@@ -166,38 +188,45 @@ def _build(compiler: list[str]) -> Path:
     path = directory / name
     if path.exists():
         return path
-    partial = directory / f"{name}.{os.getpid()}.partial"
-    errors = ""
-    for attempt in (flags, list(_FLAGS)):  # without -march=native where the compiler refuses it
-        command = [*compiler, *attempt, "-o", str(partial), str(_SOURCE), "-lm"]
-        result = subprocess.run(command, capture_output=True, timeout=120)
-        if result.returncode == 0:
-            os.replace(partial, path)  # atomic: concurrent builders (test workers) never see half a file
-            return path
-        errors = result.stderr.decode(errors="replace").strip()
-    raise subprocess.SubprocessError(f"{' '.join(compiler)} failed: {errors[-500:]}")
+    handle, partial_name = tempfile.mkstemp(prefix=f"{name}.", suffix=".partial", dir=directory)
+    os.close(handle)
+    partial = Path(partial_name)
+    try:
+        errors = ""
+        for attempt in (flags, list(_FLAGS)):  # without -march=native where the compiler refuses it
+            command = [*compiler, *attempt, "-o", str(partial), str(_SOURCE), "-lm"]
+            result = subprocess.run(command, capture_output=True, timeout=120)
+            if result.returncode == 0:
+                os.replace(partial, path)  # atomic: concurrent builders (test workers) never see half a file
+                return path
+            errors = result.stderr.decode(errors="replace").strip()
+        raise subprocess.SubprocessError(f"{' '.join(compiler)} failed: {errors[-500:]}")
+    finally:
+        partial.unlink(missing_ok=True)
 
 
 def _cache_dir() -> Path:
-    """``$SB3_META_CACHE_DIR``, else ``~/.cache/sb3_meta`` (``$XDG_CACHE_HOME``), else a folder in the temp dir."""
+    """``$SB3_META_CACHE_DIR``, else ``~/.cache/sb3_meta`` (``$XDG_CACHE_HOME``), else a folder in the temp dir.
+
+    The folder must belong to this user and not be writable by others: a library found there gets loaded.
+    """
+    user = getattr(os, "getuid", lambda: None)()
     configured = os.environ.get("SB3_META_CACHE_DIR")
-    user = getattr(os, "getuid", lambda: 0)()
-    candidates = (
-        [Path(configured)]
-        if configured
-        else [
-            Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "sb3_meta",
-            Path(tempfile.gettempdir()) / f"sb3_meta-{user}",
-        ]
-    )
+    candidates = [Path(configured)] if configured else []
+    if not configured:
+        with contextlib.suppress(RuntimeError):  # no home folder
+            candidates.append(Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "sb3_meta")
+        candidates.append(Path(tempfile.gettempdir()) / f"sb3_meta-{user}")
     for directory in candidates:
         try:
-            directory.mkdir(parents=True, exist_ok=True)
+            directory.mkdir(mode=0o700, parents=True, exist_ok=True)
+            info = directory.stat()
         except OSError:
             continue
-        if os.access(directory, os.W_OK):
+        private = user is None or (info.st_uid == user and not info.st_mode & 0o022)
+        if private and os.access(directory, os.W_OK):
             return directory
-    raise OSError(f"no writable cache folder for the GRU kernel among {[str(c) for c in candidates]}")
+    raise OSError(f"no private, writable cache folder for the GRU kernel among {[str(c) for c in candidates]}")
 
 
 def _cpu_identity() -> bytes:
