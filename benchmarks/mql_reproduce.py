@@ -83,17 +83,20 @@ EVAL_SEED = 2020
 #: the reading of each env's result (prose; the numbers above it are generated)
 READING: dict[str, str] = {
     "cheetah_vel": (
-        "Reading: two seeds, 200k env steps per model, on 6 held-out target velocities (U[0, 3], the env's default range;"
-        " 100 train velocities; the same 6 for both seeds). Plain TD3 runs at one average speed (-244.8 and -186.9); the "
-        "oracle reaches -60.0 and -50.3. TD3-context scores 0.73 and 0.83 and MQL 0.73 and 0.83 (0.78 on average): the ≥ "
-        "0.5 target is met on both seeds, the 0.8 stretch on seed 1 only, and the mean falls just short of it. The "
-        "context does the work; MQL's adaptation adds little at the end (+1.0 and -0.6 at 200k steps), more earlier on "
-        "(+23 and +46 at 80k and 120k on seed 0, +29 at 40k on seed 1), so its contribution shrinks as the context model "
-        "gets better. The ESS is low (0.03-0.56 over all evaluations, 0.08-0.37 at 200k; λ 0.63-0.92 at the end) because "
-        "a new velocity's episode looks unlike the meta-training data, so the proximal term keeps the adapted model close"
-        " to the meta-trained one, which is what λ = 1 − ESS is meant to do. Both seeds are worst at the fastest targets "
-        "(-186 and -109 at 2.74 against the oracle's -99 and -85), and on seed 1 the adaptation cost 18 at 2.44 (-87 to "
-        "-106) and gained 7-13 at 1.91 and 0.09."
+        "Reading: three seeds, 200k env steps per model, on 6 held-out target velocities (U[0, 3], the env's default "
+        "range; 100 train velocities; the same 6 for every seed). Plain TD3 runs at one average speed (-244.8, -186.9, "
+        "-210.8); the oracle reaches -60.0, -50.3 and -46.8. TD3-context scores 0.73, 0.83 and 0.82 and MQL 0.73, 0.83 "
+        "and 0.84 (0.80 on average): the ≥ 0.5 target is met on every seed, and the 0.8 stretch on seeds 1 and 2 and on "
+        "the mean. The context does the work; MQL's adaptation adds little at the end (+1.0, -0.6 and +3.7 at 200k "
+        "steps), sometimes more earlier on (+23 and +46 at 80k and 120k on seed 0, +29 at 40k on seed 1, +6.7 at 120k on "
+        "seed 2), so its contribution shrinks as the context model gets better. The ESS is low (0.03-0.56 over all "
+        "evaluations, 0.08-0.40 at 200k; λ 0.60-0.92 at the end) because a new velocity's episode looks unlike the meta-"
+        "training data, so the proximal term keeps the adapted model close to the meta-trained one, which is what λ = 1 −"
+        " ESS is meant to do. Every seed is worst at the fastest target (-186, -109 and -128 at 2.74 against the oracle's"
+        " -99, -85 and -73); there the adaptation helped seed 2 by 22 (-128 to -106), while it cost 21 at 0.09 (-47 to "
+        "-68), as it cost seed 1 18 at 2.44. Seed 2 (2026-12-18) ran with the context encoders' GRU in the compiled "
+        "kernel (`sb3_meta.mql.native_gru`, equal to nn.GRU to float32 rounding): its context model took 51 min against "
+        "66 and 73 for seeds 0 and 1 (nn.GRU), each beside one other run, and scores like them."
     ),
     "cheetah_dir": (
         "Reading: two seeds, 200k env steps per model, on held-out runs of both directions (each twice). Plain TD3 "
