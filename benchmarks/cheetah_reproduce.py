@@ -157,8 +157,13 @@ READING = {
         "ANIL, 192 and 179 for MAML over the last 10 iterations) are the more precise comparison, and they tell the same "
         "story. Reading: MAML's remaining gap to 293 looks like budget (its curves still climb at 40M, about a quarter of"
         " MAML's ~160M). ANIL's gap to 363 does not look like budget alone at this setting: its one head-only step has "
-        "not learned to reverse the gait, and a larger test-time step does not do it. What is left to try is meta-"
-        "training ANIL with a larger inner step or more inner steps (not tested here)."
+        "not learned to reverse the gait, and a larger test-time step does not do it. One such change was tested: meta-"
+        "training ANIL with a three times larger inner step (`inner_lr=0.3`, the `_lr03` rows, evaluated with steps 0.3 "
+        "then 0.15; 2026-12-18, 20M env steps, seeds 0 and 1) gives 87.3 and 92.3 after one step, 89.8 ± 2.5, against "
+        "95.5 ± 8.3 at 0.1: no better. Its per-task numbers have the same shape (backward 172 and 178, forward +2 and +7 "
+        "after one step), and its training-batch return after one step over the last 10 iterations is 76 and 86 (0.1: 80 "
+        "and 101). A larger head-only step makes the backward runs faster, not the forward ones; what is left to try is "
+        "more inner steps, or adapting more than the head (which is MAML)."
     ),
 }
 

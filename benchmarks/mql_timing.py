@@ -53,7 +53,7 @@ def kernel(enabled: bool) -> Iterator[None]:
 
 
 def gru_milliseconds(batch: int, length: int, units: int, input_dim: int, n_encoders: int, repeats: int) -> dict[str, float]:
-    """The context encoders alone (one, or several fused into one call as MQL's targets and actor step are):
+    """The context encoders alone (one, or several fused into one call as MQL's two targets are):
     best ms of a forward + backward pass and of a gradient-free forward, with the kernel and with nn.GRU."""
     encoders = [ContextEncoder(input_dim, units) for _ in range(n_encoders)]
     history = th.randn(batch, length, input_dim)
@@ -110,7 +110,7 @@ def main() -> None:
         print(f"| {length} | " + " | ".join(cells) + " |", flush=True)
     input_dim = mql.policy.history_dim
     print(f"\nContext encoders alone, batch {args.batch_size}, {input_dim} inputs, ms, best of {args.repeats} x 20 calls")
-    print("(2 encoders: fused into one call, as MQL's two targets and its actor step's actor + critic encoders are)")
+    print("(2 encoders: fused into one call, as MQL's two target encoders are)")
     print("| H | encoders | kernel fwd+bwd | nn.GRU fwd+bwd | kernel fwd | nn.GRU fwd |")
     print("| --- | --- | --- | --- | --- | --- |")
     for length in args.history_length:
