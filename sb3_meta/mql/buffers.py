@@ -8,7 +8,7 @@ memory per transition is that of SB3's ``ReplayBuffer`` plus two integers, whate
 from __future__ import annotations
 
 from collections import deque
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 import torch as th
@@ -203,13 +203,13 @@ class ContextReplayBuffer(ReplayBuffer):
         window = out[:, :length]
         window[..., :action_dim] = np.take(actions, previous, axis=0)
         window[..., action_dim] = self._normalize_reward(np.take(rewards, previous), env)
-        window[..., action_dim + 1 :] = self._normalize_obs(np.take(observations, rows, axis=0), env)
+        window[..., action_dim + 1 :] = cast(np.ndarray, self._normalize_obs(np.take(observations, rows, axis=0), env))
         window[..., : action_dim + 1][back >= steps[:, None]] = 0.0  # no previous step in the episode
         window[..., action_dim + 1 :][back > steps[:, None]] = 0.0  # before the episode's start
         out[:, length, :action_dim] = np.take(actions, last, axis=0)
         out[:, length, action_dim] = self._normalize_reward(np.take(rewards, last), env)
         next_observations = self.next_observations.reshape(size * n_envs, -1)
-        out[:, length, action_dim + 1 :] = self._normalize_obs(np.take(next_observations, last, axis=0), env)
+        out[:, length, action_dim + 1 :] = cast(np.ndarray, self._normalize_obs(np.take(next_observations, last, axis=0), env))
         return window, out[:, 1:]
 
     def sample_recent_indices(self, n: int, task_ids: Any = None) -> tuple[np.ndarray, np.ndarray]:
