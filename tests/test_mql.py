@@ -429,6 +429,8 @@ def test_native_gru_falls_back_to_nn_gru(setting, tmp_path):
         "gru = th.nn.GRU(3, 4, batch_first=True); x = th.randn(5, 6, 3)\n"
         "w = [gru.weight_ih_l0, gru.weight_hh_l0, gru.bias_ih_l0, gru.bias_hh_l0]\n"
         "assert th.equal(native_gru.gru_final_hidden(x, *w), gru(x)[1][0])\n"
+        "from sb3_meta.mql import ContextEncoder; e = ContextEncoder(3, 4)\n"
+        "assert th.equal(e(x), e.gru(x)[1][0])\n"
         "print(native_gru.available())"
     )
     env = {**os.environ, "SB3_META_CACHE_DIR": str(tmp_path)}

@@ -45,11 +45,9 @@ def available() -> bool:
     return _library() is not None
 
 
-def kernel_applies(
-    history: th.Tensor, weight_ih: th.Tensor, weight_hh: th.Tensor, bias_ih: th.Tensor, bias_hh: th.Tensor
-) -> bool:
-    """Whether :func:`gru_final_hidden` runs these tensors through the kernel (float32 on CPU, kernel built)."""
-    tensors = (history, weight_ih, weight_hh, bias_ih, bias_hh)
+def _kernel_applies(*tensors: th.Tensor) -> bool:
+    """Whether the kernel runs these tensors (``history`` first): float32 on CPU, non-empty, kernel built."""
+    history = tensors[0]
     return (
         history.dim() == 3
         and history.shape[0] > 0
@@ -60,13 +58,21 @@ def kernel_applies(
 
 
 def gru_final_hidden(
-    history: th.Tensor, weight_ih: th.Tensor, weight_hh: th.Tensor, bias_ih: th.Tensor, bias_hh: th.Tensor
+    history: th.Tensor,
+    weight_ih: th.Tensor,
+    weight_hh: th.Tensor,
+    bias_ih: th.Tensor,
+    bias_hh: th.Tensor,
+    fallback: nn.GRU | None = None,
 ) -> th.Tensor:
     """The final hidden state ``(B, U)`` of a one-layer GRU started from zeros over ``history (B, T, F)``.
 
     The weights are ``nn.GRU``'s (``weight_ih_l0 (3U, F)``, ``weight_hh_l0 (3U, U)``, ``bias_ih_l0``,
     ``bias_hh_l0``); gradients flow to every argument that requires them (first order only on the
     compiled path).
+
+    :param fallback: the ``nn.GRU`` these weights belong to, called itself where the kernel does not run
+        (cuDNN on CUDA); without it, ``nn.GRU`` runs the weights through ``torch.func.functional_call``
     """
     tensors = (history, weight_ih, weight_hh, bias_ih, bias_hh)
     gates = weight_hh.shape[0] if weight_hh.dim() == 2 else -1
@@ -82,9 +88,11 @@ def gru_final_hidden(
             "gru_final_hidden needs history (B, T, F), weight_ih (3U, F), weight_hh (3U, U), biases (3U,); got "
             + ", ".join(str(tuple(t.shape)) for t in tensors)
         )
-    if not kernel_applies(*tensors):
-        return _reference(*tensors)
-    return _GRU.apply(*tensors)
+    if _kernel_applies(*tensors):
+        return _GRU.apply(*tensors)
+    if fallback is not None:
+        return fallback(history)[1][-1]
+    return _reference(*tensors)
 
 
 def _reference(

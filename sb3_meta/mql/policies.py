@@ -15,7 +15,7 @@ from stable_baselines3.td3.policies import Actor, TD3Policy
 from torch import nn
 
 from sb3_meta.mql.buffers import history_dim
-from sb3_meta.mql.native_gru import gru_final_hidden, kernel_applies
+from sb3_meta.mql.native_gru import gru_final_hidden
 
 __all__ = ["ContextActor", "ContextCritic", "ContextEncoder", "MQLPolicy", "MlpPolicy", "fused_contexts"]
 
@@ -37,10 +37,8 @@ class ContextEncoder(nn.Module):
     def forward(self, history: th.Tensor) -> th.Tensor:
         gru = self.gru
         weights: list[th.Tensor] = [gru.weight_ih_l0, gru.weight_hh_l0, gru.bias_ih_l0, gru.bias_hh_l0]  # type: ignore[list-item]
-        if kernel_applies(history, *weights):
-            return gru_final_hidden(history, *weights)
-        _, hidden = gru(history)  # CUDA (cuDNN), float64, or no kernel
-        return hidden[-1]
+        weight_ih, weight_hh, bias_ih, bias_hh = weights
+        return gru_final_hidden(history, weight_ih, weight_hh, bias_ih, bias_hh, fallback=gru)
 
 
 def fused_contexts(encoders: Sequence[ContextEncoder], history: th.Tensor) -> list[th.Tensor]:
