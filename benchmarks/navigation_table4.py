@@ -24,6 +24,7 @@ import json
 import os
 import pathlib
 import platform
+import sys
 import time
 from typing import Any
 
@@ -34,6 +35,9 @@ import sb3_meta
 from sb3_meta.common.evaluation import evaluate_adaptation
 from sb3_meta.common.io import atomic_write_text
 from sb3_meta.maml import MetaPPO, MetaTRPO
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+from plans import algorithm_kwargs, load_plan
 
 ROOT = pathlib.Path(__file__).resolve().parent
 RESULTS = ROOT / "results" / "navigation"
@@ -68,12 +72,20 @@ def machine() -> str:
 
 
 def train(args: argparse.Namespace) -> None:
-    algo_class, extra = ALGOS[args.algo]
-    kwargs = {**SETTING, **extra}
-    exact = args.hvp_subsample >= 1.0
-    if algo_class is MetaTRPO:
-        kwargs["hvp_subsample"] = args.hvp_subsample
-    name = run_name(args.algo, args.seed, exact and args.algo != "meta_ppo" and args.exact_tag)
+    if args.plan:
+        plan = load_plan(args.plan)
+        if args.seed not in plan["seeds"]:
+            raise SystemExit(f"error: seed {args.seed} is not one of plan {args.plan}'s seeds {plan['seeds']}")
+        algo, algo_class, kwargs = args.plan, ALGOS[plan["algo"]][0], algorithm_kwargs(plan)
+        args.iterations = plan["budget"]["iterations"]
+        name = run_name(algo, args.seed, False)
+    else:
+        algo_class, extra = ALGOS[args.algo]
+        algo, kwargs = args.algo, {**SETTING, **extra}
+        exact = args.hvp_subsample >= 1.0
+        if algo_class is MetaTRPO:
+            kwargs["hvp_subsample"] = args.hvp_subsample
+        name = run_name(args.algo, args.seed, exact and args.algo != "meta_ppo" and args.exact_tag)
     folder = RESULTS / name
     folder.mkdir(parents=True, exist_ok=True)
     env = sb3_meta.Navigation2DEnv(n_envs=400, seed=args.seed)
@@ -81,11 +93,14 @@ def train(args: argparse.Namespace) -> None:
     model.set_logger(configure(str(folder), ["csv", "stdout"] if args.verbose else ["csv"]))
     record: dict[str, Any] = {
         "benchmark": "navigation",
-        "algo": args.algo,
+        "algo": algo,
+        **({"plan": args.plan, "algo_class": plan["algo"]} if args.plan else {}),
         "seed": args.seed,
         "iterations": args.iterations,
         "settings": {k: (str(v) if k == "policy_kwargs" else v) for k, v in kwargs.items()},
-        "command": f"python benchmarks/navigation_table4.py train --algo {args.algo} --seed {args.seed} "
+        "command": f"python benchmarks/navigation_table4.py train --plan {args.plan} --seed {args.seed}"
+        if args.plan
+        else f"python benchmarks/navigation_table4.py train --algo {args.algo} --seed {args.seed} "
         f"--iterations {args.iterations} --hvp-subsample {args.hvp_subsample}",
         "machine": machine(),
         "torch_threads": th.get_num_threads(),
@@ -121,7 +136,13 @@ def evaluate(args: argparse.Namespace) -> None:
         if (folder / "eval.json").exists() and not args.force:
             continue
         run = json.loads(run_file.read_text())
-        model = ALGOS[run["algo"]][0].load(model_file, device="cpu")
+        model = ALGOS[run.get("algo_class", run["algo"])][0].load(model_file, device="cpu")
+        # a plan fixes its own test-time step-size candidates; the older runs use the module's
+        candidates = (
+            [tuple(c) for c in load_plan(run["plan"])["evaluation"]["step_size_candidates"]]
+            if "plan" in run
+            else STEP_SIZE_CANDIDATES
+        )
         results: dict[str, Any] = {"goals": TEST_GOALS, "goal_seed": TEST_SEED}
         protocols = (
             ("paper", paper_env, {"batch_timesteps": 4000}),
@@ -134,7 +155,7 @@ def evaluate(args: argparse.Namespace) -> None:
             print(f"{folder.name} ({protocol} protocol)\n{result.table()}", flush=True)
         # Step sizes selected on train goals (mean return after 2 and 3 steps), then reported on the test goals
         selection = {}
-        for schedule in STEP_SIZE_CANDIDATES:
+        for schedule in candidates:
             th.manual_seed(TEST_SEED)
             result = evaluate_adaptation(
                 model, train_env, tasks=train_goals, adapt_steps=ADAPT_STEPS, batch_timesteps=4000, inner_lr=schedule
@@ -162,7 +183,8 @@ def main() -> None:
     parser.add_argument("--num-threads", type=int, default=1, help="torch threads (1 is fastest on small CPUs)")
     commands = parser.add_subparsers(dest="command", required=True)
     train_parser = commands.add_parser("train", help="one training run")
-    train_parser.add_argument("--algo", choices=list(ALGOS), required=True)
+    train_parser.add_argument("--algo", choices=list(ALGOS))
+    train_parser.add_argument("--plan", help="a plan under benchmarks/plans/ (sets the algorithm, settings, budget)")
     train_parser.add_argument("--seed", type=int, default=0)
     train_parser.add_argument("--iterations", type=int, default=500)
     train_parser.add_argument("--hvp-subsample", type=float, default=0.25, help="MetaTRPO only; 1 for exact HVPs")
@@ -174,6 +196,8 @@ def main() -> None:
     eval_parser.add_argument("--force", action="store_true", help="re-evaluate models that have an eval.json")
     eval_parser.set_defaults(func=evaluate)
     args = parser.parse_args()
+    if args.command == "train" and (args.algo is None) == (args.plan is None):
+        parser.error("train needs exactly one of --algo and --plan")
     if args.num_threads < 1:
         parser.error(f"--num-threads must be at least 1, got {args.num_threads}")
     th.set_num_threads(args.num_threads)
