@@ -507,3 +507,70 @@ def test_gym_make_unwrapped_is_the_meta_env(env_id: str) -> None:
     assert base.get_task() == task
     obs, _ = env.reset(seed=0)
     assert env.observation_space.contains(obs)
+
+
+def _subtree_com_velocity(model: Any, data: Any, root: int) -> np.ndarray:
+    """The centre-of-mass velocity of ``root``'s subtree as rllab's mujoco_py computed it: each body's velocity at its
+    centre of mass (``mj_objectVelocity``, world frame), weighted by its mass, summed over the subtree."""
+    import mujoco
+
+    momentum, mass = np.zeros(3), 0.0
+    for body in range(model.nbody):
+        ancestor = body
+        while ancestor not in (0, root):
+            ancestor = model.body_parentid[ancestor]
+        if ancestor != root:
+            continue
+        velocity = np.zeros(6)
+        mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_BODY, body, velocity, 0)
+        momentum += model.body_mass[body] * velocity[3:]
+        mass += model.body_mass[body]
+    return momentum / mass
+
+
+@pytest.mark.parametrize("direction", [1, -1])
+def test_half_cheetah_rllab_dynamics_against_a_hand_computed_step(direction: int) -> None:
+    import mujoco
+
+    env = HalfCheetahDir(dynamics="rllab")
+    env.set_task(DirectionTask(direction))
+    obs, _ = env.reset(seed=3)
+    assert obs.shape == (20,) and env.observation_space.shape == (20,) and env.frame_skip == 1
+    assert env.dt == pytest.approx(0.01)
+    # by hand: one mj_step of a copy from the same state, then mj_forward (rllab's forward_dynamics)
+    model, data = env.model, mujoco.MjData(env.model)
+    data.qpos[:], data.qvel[:] = env.data.qpos, env.data.qvel
+    mujoco.mj_forward(model, data)
+    torso = model.body("torso").id
+    np.testing.assert_allclose(obs, np.concatenate([data.qpos[1:], data.qvel, data.subtree_com[torso]]))
+    action = np.array([1.5, -0.3, 0.2, 0.9, -1.2, 0.4])  # out of range: clipped in the cost, clamped by MuJoCo
+    data.ctrl[:] = action
+    mujoco.mj_step(model, data)
+    mujoco.mj_forward(model, data)
+    velocity = _subtree_com_velocity(model, data, torso)[0]
+    expected_reward = direction * velocity - 0.05 * np.sum(np.clip(action, -1, 1) ** 2)
+    obs, reward, terminated, truncated, info = env.step(action)
+    np.testing.assert_allclose(obs, np.concatenate([data.qpos[1:], data.qvel, data.subtree_com[torso]]), atol=1e-12)
+    assert reward == pytest.approx(expected_reward, abs=1e-9)
+    assert info["forward_velocity"] == pytest.approx(velocity, abs=1e-9)
+    assert not terminated and not truncated
+
+
+def test_half_cheetah_variants() -> None:
+    # pytorch-maml-rl's cheetah: gymnasium's 5-step dynamics and reward, the torso's position appended (20-D)
+    env = HalfCheetahVel(observe_torso_com=True)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (20,) and env.frame_skip == 5
+    np.testing.assert_allclose(obs[-3:], env.data.body("torso").xpos)
+    plain = HalfCheetahVel()
+    plain.reset(seed=0)
+    action = np.full(6, 0.5)
+    assert env.step(action)[1] == pytest.approx(plain.step(action)[1])
+    # the rllab reset: Gaussian noise of 0.01 on positions (gymnasium: uniform 0.1)
+    positions = np.array([HalfCheetahVel(dynamics="rllab").reset(seed=s)[0][:8] for s in range(50)])
+    assert 0.005 < positions.std() < 0.02
+    assert pickle.loads(pickle.dumps(HalfCheetahDir(dynamics="rllab"))).observation_space.shape == (20,)
+    with pytest.raises(ValueError, match="dynamics must be one of"):
+        HalfCheetahDir(dynamics="mujoco-py")
+    with pytest.raises(ValueError, match="frame_skip=5"):
+        HalfCheetahDir(dynamics="rllab", frame_skip=5)

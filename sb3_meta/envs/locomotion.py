@@ -61,6 +61,7 @@ __all__ = [
 # The module that subclasses the gymnasium parents imports them: without MuJoCo they become stand-ins whose
 # constructor raises a clear ImportError, and the module (hence registration) still imports.
 try:
+    import mujoco
     from gymnasium.envs.mujoco.ant_v5 import AntEnv
     from gymnasium.envs.mujoco.half_cheetah_v5 import HalfCheetahEnv
     from gymnasium.envs.mujoco.hopper_v5 import HopperEnv
@@ -75,8 +76,75 @@ except (ImportError, gym.error.DependencyNotInstalled) as _mujoco_error:  # prag
 # HalfCheetah
 # --------------------------------------------------------------------------------------------------------------------
 
+#: The HalfCheetah variants: ``"gymnasium"`` (v5: 5 physics steps of 0.01 s per action, the root's velocity from
+#: its x position) and ``"rllab"`` (MAML's code: one physics step per action, the torso subtree's centre-of-mass
+#: velocity, the subtree's centre of mass in the observation, Gaussian reset noise 0.01 / 0.1).
+CHEETAH_DYNAMICS = ("gymnasium", "rllab")
 
-class HalfCheetahDir(_MetaMujocoEnv, HalfCheetahEnv):
+
+class _CheetahVariant(HalfCheetahEnv):
+    """HalfCheetah as the meta-RL codebases simulate and observe it (mixed in after ``_MetaMujocoEnv``).
+
+    ``dynamics="gymnasium"`` is gymnasium's v5 env unchanged (17-D observation). ``observe_torso_com=True``
+    appends the torso body's position (gym's ``get_body_com("torso")``) to it, as pytorch-maml-rl's cheetahs
+    (on gym's 5-step HalfCheetah) do: 20-D. ``dynamics="rllab"`` is the env of MAML's released code
+    (cbfinn/maml_rl, rllab's ``MujocoEnv`` on the same ``half_cheetah.xml`` physics): one physics step per action
+    (200 steps = 2 s), the forward velocity is the torso subtree's centre-of-mass velocity after the step
+    (``subtree_linvel``), the observation is ``qpos[1:], qvel, subtree_com[torso]`` (20-D) and the reset adds
+    Gaussian noise of scale 0.01 to the positions and 0.1 to the velocities.
+    """
+
+    def _setup_variant(self, dynamics: str, observe_torso_com: bool) -> None:
+        self._dynamics = dynamics
+        self._observe_torso_com = observe_torso_com or dynamics == "rllab"
+        self._torso_id = self.model.body("torso").id
+        if self._observe_torso_com:
+            size = self.data.qpos.size - 1 + self.data.qvel.size + 3
+            self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(size,), dtype=np.float64)
+
+    @staticmethod
+    def _variant_kwargs(dynamics: str, kwargs: dict[str, Any]) -> dict[str, Any]:
+        """``kwargs`` for gymnasium's ``HalfCheetahEnv`` under ``dynamics`` (validated)."""
+        if dynamics not in CHEETAH_DYNAMICS:
+            raise ValueError(f"dynamics must be one of {CHEETAH_DYNAMICS}, got {dynamics!r}")
+        if dynamics == "rllab":
+            if kwargs.get("frame_skip", 1) != 1:
+                raise ValueError(f"dynamics='rllab' steps the model once per action; got frame_skip={kwargs['frame_skip']}")
+            kwargs = {**kwargs, "frame_skip": 1}
+        return kwargs
+
+    def _get_obs(self) -> np.ndarray:
+        observation = super()._get_obs()
+        if not self._observe_torso_com:
+            return observation
+        com = self.data.subtree_com[self._torso_id] if self._dynamics == "rllab" else self.data.xpos[self._torso_id]
+        return np.concatenate([observation, com])
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if self._dynamics == "gymnasium":
+            return super().step(action)
+        self.do_simulation(action, self.frame_skip)
+        # rllab's MujocoEnv runs mj_forward after the step and reads the subtree's centre-of-mass velocity
+        mujoco.mj_forward(self.model, self.data)
+        mujoco.mj_subtreeVel(self.model, self.data)
+        velocity = float(self.data.subtree_linvel[self._torso_id, 0])
+        observation = self._get_obs()
+        reward, reward_info = self._get_rew(velocity, np.clip(action, -1.0, 1.0))
+        info = {"x_position": float(self.data.qpos[0]), "x_velocity": velocity, **reward_info}
+        if self.render_mode == "human":
+            self.render()
+        return observation, reward, False, False, info
+
+    def reset_model(self) -> np.ndarray:
+        if self._dynamics == "gymnasium":
+            return super().reset_model()
+        qpos = self.init_qpos + 0.01 * self.np_random.standard_normal(self.model.nq)
+        qvel = self.init_qvel + 0.1 * self.np_random.standard_normal(self.model.nv)
+        self.set_state(qpos, qvel)
+        return self._get_obs()
+
+
+class HalfCheetahDir(_MetaMujocoEnv, _CheetahVariant):
     """HalfCheetah running forward (+1) or backward (-1): MAML's goal-direction cheetah (Finn et al., 2017, Sec. 5.3).
 
     Actions: gymnasium's v5 joint torques in [-1, 1] (the actuators' control range), passed to MuJoCo unchanged.
@@ -89,13 +157,21 @@ class HalfCheetahDir(_MetaMujocoEnv, HalfCheetahEnv):
     ``info`` carries ``forward_velocity`` and ``direction``.
 
     :param ctrl_cost_weight: weight of ``|a|^2`` (0.05 = MAML's 0.5 * 0.1)
+    :param dynamics: ``"gymnasium"`` (v5, 5 physics steps per action) or ``"rllab"`` (MAML's released code: one
+        physics step per action, the torso's centre-of-mass velocity, 20-D observation; see ``_CheetahVariant``)
+    :param observe_torso_com: append the torso's position to the observation (pytorch-maml-rl's 20-D cheetah;
+        always on under ``dynamics="rllab"``)
     :param kwargs: forwarded to gymnasium's ``HalfCheetahEnv`` v5 (``forward_reward_weight``, ``render_mode``, ...)
     """
 
-    def __init__(self, ctrl_cost_weight: float = 0.05, **kwargs: Any) -> None:
-        HalfCheetahEnv.__init__(self, ctrl_cost_weight=ctrl_cost_weight, **kwargs)
+    def __init__(
+        self, ctrl_cost_weight: float = 0.05, dynamics: str = "gymnasium", observe_torso_com: bool = False, **kwargs: Any
+    ) -> None:
+        HalfCheetahEnv.__init__(self, ctrl_cost_weight=ctrl_cost_weight, **self._variant_kwargs(dynamics, kwargs))
+        self._setup_variant(dynamics, observe_torso_com)
         self._direction = 1.0
-        self._setup_tasks(_direction_distribution(), dict(ctrl_cost_weight=ctrl_cost_weight, **kwargs))
+        init_kwargs = dict(ctrl_cost_weight=ctrl_cost_weight, dynamics=dynamics, observe_torso_com=observe_torso_com)
+        self._setup_tasks(_direction_distribution(), {**init_kwargs, **kwargs})
 
     def _activate_task(self, task: DirectionTask) -> None:
         self._direction = float(task.direction)
@@ -112,7 +188,7 @@ class HalfCheetahDir(_MetaMujocoEnv, HalfCheetahEnv):
         return forward_reward - ctrl_cost, reward_info
 
 
-class HalfCheetahVel(_MetaMujocoEnv, HalfCheetahEnv):
+class HalfCheetahVel(_MetaMujocoEnv, _CheetahVariant):
     """HalfCheetah tracking a target forward velocity: MAML's goal-velocity cheetah, PEARL's ``cheetah-vel``.
 
     Actions: gymnasium's v5 joint torques in [-1, 1] (the actuators' control range), passed to MuJoCo unchanged.
@@ -129,6 +205,8 @@ class HalfCheetahVel(_MetaMujocoEnv, HalfCheetahEnv):
     :param n_train_tasks: with ``n_test_tasks``, fix a finite task set (PEARL: 100 train, 30 test)
     :param n_test_tasks: size of the fixed test set
     :param task_seed: seed that draws the fixed task set
+    :param dynamics: ``"gymnasium"`` or ``"rllab"`` (MAML's released code), as for :class:`HalfCheetahDir`
+    :param observe_torso_com: append the torso's position to the observation, as for :class:`HalfCheetahDir`
     :param kwargs: forwarded to gymnasium's ``HalfCheetahEnv`` v5
     """
 
@@ -139,9 +217,12 @@ class HalfCheetahVel(_MetaMujocoEnv, HalfCheetahEnv):
         n_train_tasks: int | None = None,
         n_test_tasks: int | None = None,
         task_seed: int = 0,
+        dynamics: str = "gymnasium",
+        observe_torso_com: bool = False,
         **kwargs: Any,
     ) -> None:
-        HalfCheetahEnv.__init__(self, ctrl_cost_weight=ctrl_cost_weight, **kwargs)
+        HalfCheetahEnv.__init__(self, ctrl_cost_weight=ctrl_cost_weight, **self._variant_kwargs(dynamics, kwargs))
+        self._setup_variant(dynamics, observe_torso_com)
         self._goal_velocity = 0.0
         distribution = ContinuousTaskDistribution(UniformVelocitySampler(*velocity_range), VelocityTask)
         init_kwargs = dict(
@@ -150,6 +231,8 @@ class HalfCheetahVel(_MetaMujocoEnv, HalfCheetahEnv):
             n_train_tasks=n_train_tasks,
             n_test_tasks=n_test_tasks,
             task_seed=task_seed,
+            dynamics=dynamics,
+            observe_torso_com=observe_torso_com,
             **kwargs,
         )
         self._setup_tasks(_task_distribution(distribution, n_train_tasks, n_test_tasks, task_seed), init_kwargs)
