@@ -84,6 +84,13 @@ ENVS = {
         "paper": {"meta_trpo": (-139.0, "ANIL paper (MAML)"), "anil_trpo": (-121.0, "ANIL paper (ANIL)")},
         "target": {"meta_trpo": -139.0, "anil_trpo": -121.0},  # the issue's: the ANIL paper's number of each
     },
+    "cheetah_dir_rllab": {  # MAML's released env (rllab): 1 physics step per action, torso COM velocity, 20-D obs
+        "make": functools.partial(sb3_meta.HalfCheetahDirEnv, dynamics="rllab"),
+        "test_tasks": 2,
+        "repeats": 20,
+        "paper": {"meta_trpo": (293.0, "MAML paper, rllab HalfCheetah")},
+        "target": 293.0,
+    },
     "cheetah_vel_0_3": {  # ProMP's and PEARL's range (the env's default): no MAML / ANIL number to compare with
         "make": sb3_meta.HalfCheetahVelEnv,
         "test_tasks": 40,
