@@ -36,3 +36,59 @@ def algorithm_kwargs(plan: dict[str, Any]) -> dict[str, Any]:
         policy_kwargs["activation_fn"] = getattr(th.nn, policy_kwargs["activation_fn"])
         kwargs["policy_kwargs"] = policy_kwargs
     return kwargs
+
+
+RESULTS = PLANS.parent / "results"
+
+
+def all_plans() -> list[dict[str, Any]]:
+    """Every plan under ``benchmarks/plans/`` and every group of the runs made before plans (``before_plans.yml``).
+
+    Each entry has ``name``, ``benchmark``, ``algo`` (a label), ``runs`` (run folder names under
+    ``benchmarks/results/<benchmark>/``, one per seed or model), ``prospective`` (written before its runs),
+    ``settings`` and ``budget`` (text), and ``note`` / ``extends`` where given.
+    """
+    entries = []
+    for path in sorted(PLANS.glob("*.yml")):
+        if path.name == "before_plans.yml":
+            continue
+        plan = load_plan(path.stem)
+        settings = ", ".join(f"{k} {v}" for k, v in plan.get("settings", {}).items())
+        if plan.get("env_kwargs"):
+            settings += ", env " + ", ".join(f"{k}={v}" for k, v in plan["env_kwargs"].items())
+        entries.append(
+            {
+                "name": plan["name"],
+                "benchmark": plan["benchmark"],
+                "algo": plan["algo"],
+                "runs": plan_run_names(plan),
+                "prospective": True,
+                "written": plan["written"],
+                "settings": settings,
+                "budget": f"{plan['budget']['iterations']} meta-iterations per seed",
+                "target": plan.get("target"),
+            }
+        )
+    register = yaml.safe_load((PLANS / "before_plans.yml").read_text())
+    for group in register["groups"]:
+        entries.append({**group, "prospective": False})
+    return entries
+
+
+def plan_run_names(plan: dict[str, Any]) -> list[str]:
+    """The run folder of each seed of ``plan``: ``<plan>_seed<k>`` for navigation, ``<algo>_seed<k>`` elsewhere."""
+    stem = plan["name"] if plan["benchmark"] == "navigation" else plan["algo"]
+    return [f"{stem}_seed{seed}" for seed in plan["seeds"]]
+
+
+def run_status(benchmark: str, run: str) -> str:
+    """``done``, ``evaluated`` (done and meta-tested), ``not finished`` (started, no final model) or ``not started``."""
+    folder = RESULTS / benchmark / run
+    run_file = folder / "run.json"
+    if not run_file.exists():
+        return "not started"
+    record = yaml.safe_load(run_file.read_text())  # JSON is YAML
+    if record.get("status") != "done":
+        return "not finished"
+    evaluated = (folder / "eval.json").exists() or (folder / "evaluations.json").exists()
+    return "evaluated" if evaluated else "done"

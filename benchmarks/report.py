@@ -25,6 +25,7 @@ import numpy as np
 ROOT = pathlib.Path(__file__).resolve().parent
 sys.path.insert(0, str(ROOT))
 from navigation_table4 import ADAPT_STEPS, PAPER, RESULTS, STEP_SIZE_CANDIDATES, TEST_GOALS  # noqa: E402
+from plans import all_plans, run_status  # noqa: E402
 
 from sb3_meta.common.io import atomic_write_text, save_figure  # noqa: E402
 from sb3_meta.common.statistics import bootstrap_ci, interquartile_mean  # noqa: E402
@@ -41,11 +42,12 @@ LABELS = {
     "continued",
     "meta_trpo_ls08_cont2": "MetaTRPO (MAML), line_search_shrinking_factor=0.8, the `_cont` run continued",
     "anil_trpo_ls08_lr03": 'MetaTRPO, `adapt_layers="head"` (ANIL), line_search_shrinking_factor=0.8, inner_lr=0.3',
+    "navigation_maml_released": "MetaTRPO (MAML), MAML's released point setting (inner_lr 0.5, 100 iterations)",
+    "navigation_anil_released": 'MetaTRPO, `adapt_layers="head"` (ANIL), MAML\'s released point setting',
+    "cheetah_dir_rllab_maml": "MetaTRPO (MAML)",
+    "ml1_reach_maml": "MetaTRPO (MAML)",
+    "ml1_reach_anil": 'MetaTRPO, `adapt_layers="head"` (ANIL)',
 }
-#: the algorithms of the README's rows (other variant runs stay in docs/results.md); ``_ls08``: MetaTRPO's default
-#: line-search factor since 2026-12-16, the runs without it used 0.5
-README_ALGOS = ("meta_trpo", "anil_trpo", "meta_ppo", "meta_trpo_ls08", "anil_trpo_ls08", "meta_trpo_ls08_cont",
-                "anil_trpo_ls08_cont", "meta_trpo_ls08_cont2", "anil_trpo_ls08_lr03")  # fmt: skip
 
 
 def held_out_tasks(env: Any, n: int, repeats: int, seed: int) -> list[Any]:
@@ -377,115 +379,163 @@ def replace_section(text: str, section: str, name: str = "navigation-table4", ap
     raise ValueError(f"docs/results.md has no {begin} ... {end} markers to replace.")
 
 
-def _folders(benchmark: str) -> list[tuple[dict[str, Any], dict[str, Any]]]:
-    """(run.json, eval.json) of every finished and evaluated run of ``benchmarks/results/<benchmark>/``."""
-    found = []
-    for folder in sorted((ROOT / "results" / benchmark).glob("*_seed*")):
-        run_file, eval_file = folder / "run.json", folder / "eval.json"
-        if run_file.exists() and eval_file.exists() and "_exact_" not in folder.name:
-            found.append((json.loads(run_file.read_text()), json.loads(eval_file.read_text())))
-    return found
+def headline(benchmark: str, run: str) -> dict[str, float] | None:
+    """The numbers a run is judged by, read from its files (``None`` before it is evaluated).
+
+    navigation: return after 0-3 steps in MAML's Table 4 protocol; cheetah_*: return after 0-2 steps; ml1_*: success
+    after 0-1 steps (ours) and MetaWorld's ``mean_success_rate``; mql_*: the final evaluation's mean return of the
+    run's policies (``td3``, ``oracle``, ``TD3-context``, ``MQL``).
+    """
+    folder = ROOT / "results" / benchmark / run
+    if benchmark.startswith("mql_"):
+        file = folder / "evaluations.json"
+        if not file.exists():
+            return None
+        final = json.loads(file.read_text())[-1]
+        return {k: float(np.mean(v)) for k, v in final.items() if k not in ("timesteps", "ess", "lambda")}
+    file = folder / "eval.json"
+    if not file.exists():
+        return None
+    evaluation = json.loads(file.read_text())
+    if benchmark == "navigation":
+        return {f"return_{row['steps']}": row["return_mean"] for row in evaluation["paper"]["summary"]}
+    numbers = {f"return_{row['steps']}": row["return_mean"] for row in evaluation["summary"]}
+    if benchmark.startswith("ml1_"):
+        numbers.update({f"success_{row['steps']}": row["success_mean"] for row in evaluation["summary"]})
+        numbers["metaworld_success"] = evaluation["metaworld"]["mean_success_rate"]
+    return numbers
 
 
-CHEETAH_PAPER = {
-    "cheetah_dir": {"meta_trpo": "293 (MAML) / 170 (ANIL paper)", "anil_trpo": "363 (ANIL paper)"},
-    "cheetah_vel": {"meta_trpo": "-139 (ANIL paper)", "anil_trpo": "-121 (ANIL paper)"},
-}
+def _env_steps(benchmark: str, run: str) -> float:
+    return float(json.loads((ROOT / "results" / benchmark / run / "run.json").read_text())["env_steps"])
 
 
-def _ml1_rows(link: str) -> list[str]:
-    """The README rows of the ML1 runs: success after one step, ours and MetaWorld's evaluation."""
-    lines = []
-    for env_name, task in (("ml1_reach", "reach-v3"), ("ml1_push", "push-v3")):
-        by_algo: dict[str, list[tuple[dict[str, Any], float, float]]] = defaultdict(list)
-        for run, evaluation in _folders(env_name):
-            after = {row["steps"]: row["success_mean"] for row in evaluation["summary"]}[1]
-            by_algo[run["algo"]].append((run, after, evaluation["metaworld"]["mean_success_rate"]))
-        for algo in [a for a in README_ALGOS if a in by_algo]:
-            runs = by_algo[algo]
-            steps = np.mean([run["env_steps"] for run, _, _ in runs])
-            paper = "≥ 0.9 (target)" if task == "reach-v3" else "1.00 after 3,000 iterations (thesis)"
-            lines.append(
-                f"| ML1 {task}, success after 1 step (ours / MetaWorld's evaluation) | {LABELS[algo]} | {len(runs)} | "
-                f"{steps / 1e6:.0f}M | {np.mean([r[1] for r in runs]):.2f} / {np.mean([r[2] for r in runs]):.2f} | "
-                f"{paper} | [results]({link}) |"
-            )
-    return lines
+#: The README's rows: one per benchmark and algorithm, each from the plan (or pre-plan group) whose settings are
+#: the package's defaults or its benchmark's zoo block: (plan, benchmark label, metric key, zoo file, paper column).
+README_ROWS: tuple[tuple[str, str, str, str, str], ...] = (
+    ("navigation_maml_released", "2D navigation, return after 2 steps (MAML's Table 4 protocol)", "return_2",
+     "meta_trpo.yml", "-3.33 (MAML, Table 4; MAML's point env, which Navigation2D follows)"),
+    ("navigation_anil_released", "2D navigation, return after 2 steps (MAML's Table 4 protocol)", "return_2",
+     "anil_trpo.yml", "none for ANIL (MAML's Table 4: -3.33)"),
+    ("navigation_metappo_paper_text", "2D navigation, return after 2 steps (MAML's Table 4 protocol)", "return_2",
+     "meta_ppo.yml", "none for MetaPPO (MAML's Table 4: -3.33)"),
+    ("cheetah_dir_maml", "HalfCheetahDir (gymnasium v5, 17-D obs.), return after 1 step", "return_1", "meta_trpo.yml",
+     "none on this env (MAML's 293: rllab cheetah, next rows; ANIL paper's 170: pytorch-maml-rl's 20-D cheetah)"),
+    ("cheetah_dir_anil", "HalfCheetahDir (gymnasium v5, 17-D obs.), return after 1 step", "return_1", "anil_trpo.yml",
+     "none on this env (ANIL paper's 363: pytorch-maml-rl's 20-D cheetah)"),
+    ("cheetah_dir_rllab_maml", "HalfCheetahDir (`dynamics=\"rllab\"`, MAML's code), return after 1 step", "return_1",
+     "plan only", "293 (MAML, Finn et al. 2017; rllab HalfCheetah)"),
+    ("cheetah_vel_maml", "HalfCheetahVel U[0, 2] (gymnasium v5, 17-D obs.), return after 1 step", "return_1",
+     "meta_trpo.yml", "none on this env (ANIL paper's -139: pytorch-maml-rl's 20-D cheetah)"),
+    ("cheetah_vel_anil", "HalfCheetahVel U[0, 2] (gymnasium v5, 17-D obs.), return after 1 step", "return_1",
+     "anil_trpo.yml", "none on this env (ANIL paper's -121: pytorch-maml-rl's 20-D cheetah)"),
+    ("ml1_reach_maml", "ML1 reach-v3 (MetaWorld v3), success after 1 step, 20 held-out goals", "success_1",
+     "meta_trpo.yml", "none on v3 (target ≥ 0.9)"),
+    ("ml1_reach_anil", "ML1 reach-v3 (MetaWorld v3), success after 1 step, 20 held-out goals", "success_1",
+     "anil_trpo.yml", "none on v3 (target ≥ 0.9)"),
+)  # fmt: skip
+
+
+def _fmt(values: list[float], digits: int) -> str:
+    if len(values) == 1:
+        return f"{values[0]:.{digits}f}"
+    return f"{np.mean(values):.{digits}f} ± {np.std(values):.{digits}f}"
+
+
+def _steps_text(steps: list[float]) -> str:
+    texts = [f"{s / 1e6:.1f}M" for s in steps]
+    return f"{texts[0]} each" if len(set(texts)) == 1 else ", ".join(texts)
+
+
+def plan_cell(plan: dict[str, Any], metric: str) -> tuple[list[float], list[float]] | None:
+    """(metric per evaluated seed, env steps per evaluated seed) of ``plan``, or ``None`` if none is evaluated."""
+    values, steps = [], []
+    for run in plan["runs"]:
+        numbers = headline(plan["benchmark"], run)
+        if numbers is not None and metric in numbers:
+            values.append(numbers[metric])
+            steps.append(_env_steps(plan["benchmark"], run))
+    return (values, steps) if values else None
 
 
 def readme_section() -> str:
-    """The README's results table: one row per benchmark and algorithm, from the same run files as docs/results.md."""
-    anchors = {
-        "navigation": "2d-navigation-at-the-maml-papers-setting-finn-et-al-2017-table-4",
-        "cheetah": "halfcheetahdir--halfcheetahvel-at-mamls-setting",
-        "mql": "mql-on-halfcheetahdir--halfcheetahvel-td3-oracle-td3-td3-context-mql",
-        "ml1": "metaworld-ml1-reach-v3--push-v3-at-100k-env-steps-per-meta-iteration",
-    }
+    """The README's results table, one row per benchmark and algorithm, from the plans' run files."""
+    plans = {plan["name"]: plan for plan in all_plans()}
     lines = [
-        "| benchmark | algorithm | seeds | env steps per run | ours | paper | details |",
+        "| benchmark | algorithm | plan (settings) | seeds | env steps per seed | ours | published, same env |",
         "| --- | --- | --- | --- | --- | --- | --- |",
     ]
-    groups: dict[str, list[dict[str, Any]]] = defaultdict(list)
-    for run in load_runs():
-        if run["eval"] and not run["exact"]:
-            groups[run["algo"]].append(run)
-    for algo in [a for a in README_ALGOS if a in groups]:
-        runs = groups[algo]
-        values = [_row(r["eval"]["paper"], "return_mean")[2] for r in runs]
+    missing = []
+    for name, label, metric, zoo, paper in README_ROWS:
+        plan = plans[name]
+        cell = plan_cell(plan, metric)
+        if cell is None:
+            missing.append(f"`{name}` ({label}; {LABELS.get(name, plan['algo'])})")
+            continue
+        values, steps = cell
+        digits = 2 if metric.startswith("success") or plan["benchmark"] == "navigation" else 1
+        ours = _fmt(values, digits)
+        base = name
+        while (extension := next((p for p in plans.values() if p.get("extends") == base), None)) is not None:
+            extended = plan_cell(extension, metric)
+            if extended is not None:
+                ours += f"; {_fmt(extended[0], digits)} at {_steps_text(extended[1])} (extension `{extension['name']}`)"
+            base = extension["name"]
+        where = "benchmarks/plans/" + (f"{name}.yml" if plan["prospective"] else "before_plans.yml")
+        source = f"[`{name}`]({where})" + (f", zoo `{zoo}`" if zoo != "plan only" else "")
+        algo = LABELS.get(name, LABELS.get(plan["algo"], plan["algo"]))
         lines.append(
-            f"| 2D navigation, return after 2 steps | {LABELS[algo]} | {len(runs)} | "
-            f"{np.mean([r['env_steps'] for r in runs]) / 1e6:.0f}M | {np.mean(values):.2f} ± {np.std(values):.2f} | "
-            f"{PAPER[2]} (MAML, Table 4) | [results](docs/results.md#{anchors['navigation']}) |"
+            f"| {label} | {algo} | {source} | {len(values)} of {len(plan['runs'])} | {_steps_text(steps)} | {ours} | {paper} |"
         )
-    for env_name, title in (("cheetah_dir", "HalfCheetahDir"), ("cheetah_vel", "HalfCheetahVel")):
-        by_algo: dict[str, list[tuple[dict[str, Any], float]]] = defaultdict(list)
-        for run, evaluation in _folders(env_name):
-            after = {row["steps"]: row["return_mean"] for row in evaluation["summary"]}[1]
-            by_algo[run["algo"]].append((run, after))
-        for algo in [a for a in README_ALGOS if a in by_algo]:
-            values = [after for _, after in by_algo[algo]]
-            paper = CHEETAH_PAPER[env_name][paper_algo(algo)]
-            steps = np.mean([run["env_steps"] for run, _ in by_algo[algo]])
-            spread = f" ± {np.std(values):.1f}" if len(values) > 1 else ""
+    if missing:
+        lines += ["", "Planned, not evaluated yet: " + "; ".join(missing) + "."]
+    return "\n".join(lines)
+
+
+def plans_section() -> str:
+    """docs/results.md's register of every plan and pre-plan group with every one of its runs and its numbers."""
+    lines = [
+        "## Plans and their runs",
+        "",
+        "Generated by `python benchmarks/report.py plans` from `benchmarks/plans/` and `benchmarks/results/` (do not "
+        "edit by hand). A plan (`benchmarks/plans/<name>.yml`) fixes settings, seeds, budget and protocol before its "
+        "first run; the groups from `benchmarks/plans/before_plans.yml` are the runs made before plans existed, recorded "
+        "afterwards from their run files, with the budgets and seeds that were added after a held-out number fell short "
+        "marked as such. Every run of every plan is listed, finished or not.",
+        "",
+        "| plan | written before its runs | benchmark | algorithm | budget | run | status | env steps | numbers | note |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for plan in all_plans():
+        for run in plan["runs"]:
+            status = run_status(plan["benchmark"], run)
+            numbers = headline(plan["benchmark"], run) if status == "evaluated" else None
+            shown = ", ".join(f"{k} {v:.2f}" for k, v in numbers.items()) if numbers else ""
+            steps = f"{_env_steps(plan['benchmark'], run) / 1e6:.2f}M" if status in ("done", "evaluated") else ""
+            note = plan.get("note", "") + (f" (extends `{plan['extends']}`)" if plan.get("extends") else "")
+            written = f"yes, {plan['written']}" if plan["prospective"] else "no (recorded 2026-12-19)"
             lines.append(
-                f"| {title}, return after 1 step | {LABELS[algo]} | {len(values)} | {steps / 1e6:.0f}M | "
-                f"{np.mean(values):.1f}{spread} | {paper} | [results](docs/results.md#{anchors['cheetah']}) |"
-            )
-    lines += _ml1_rows(f"docs/results.md#{anchors['ml1']}")
-    for folder in sorted((ROOT / "results").glob("mql_*")):
-        scores = []
-        for seed_folder in sorted(folder.glob("context_seed*")):
-            seed = seed_folder.name.removeprefix("context_seed")
-            finals = {}
-            for variant in ("td3", "oracle", "context"):
-                file = folder / f"{variant}_seed{seed}" / "evaluations.json"
-                if not file.exists():
-                    break
-                finals.update({k: float(np.mean(v)) for k, v in json.loads(file.read_text())[-1].items() if k != "timesteps"})
-            else:
-                if finals["oracle"] > finals["td3"]:
-                    scores.append((finals["MQL"] - finals["td3"]) / (finals["oracle"] - finals["td3"]))
-        if scores:
-            steps = json.loads((folder / "context_seed0" / "run.json").read_text())["env_steps"]
-            lines.append(
-                f"| {folder.name.removeprefix('mql_')}, MQL normalised score | MQL | {len(scores)} | {steps / 1e3:.0f}k | "
-                f"{np.mean(scores):.2f} | ≥ 0.5 (target) | [results](docs/results.md#{anchors['mql']}) |"
+                f"| `{plan['name']}` | {written} | {plan['benchmark']} | {LABELS.get(plan['name'], plan['algo'])} | "
+                f"{plan['budget']} | `{run}` | {status} | {steps} | {shown} | {note} |"
             )
     return "\n".join(lines)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("benchmark", choices=["navigation", "readme"])
+    parser.add_argument("benchmark", choices=["navigation", "readme", "plans"])
     parser.add_argument("--print", action="store_true", help="print the section instead of writing the file")
     args = parser.parse_args()
-    section = navigation_section(load_runs()) if args.benchmark == "navigation" else readme_section()
+    make, target, marker = {
+        "navigation": (lambda: navigation_section(load_runs()), DOCS / "results.md", "navigation-table4"),
+        "readme": (readme_section, ROOT.parent / "README.md", "results-table"),
+        "plans": (plans_section, DOCS / "results.md", "plans"),
+    }[args.benchmark]
+    section = make()
     if args.print:
         print(section)
         return
-    target = DOCS / "results.md" if args.benchmark == "navigation" else ROOT.parent / "README.md"
-    atomic_write_text(target, replace_section(target.read_text(), section, "navigation-table4" if args.benchmark ==
-                                              "navigation" else "results-table"))  # fmt: skip
+    atomic_write_text(target, replace_section(target.read_text(), section, marker))
     print(f"{target}: {args.benchmark} section rewritten")
 
 

@@ -31,6 +31,36 @@ def test_the_readme_results_table_is_generated_from_the_run_files():
     assert block.group(1) == _benchmark_module().readme_section(), "run `python benchmarks/report.py readme`"
 
 
+def _block(text: str, name: str) -> str:
+    found = re.search(rf"<!-- {name}:begin -->\n(.*?)\n<!-- {name}:end -->", text, flags=re.S)
+    assert found is not None, f"no {name} block"
+    return found.group(1)
+
+
+@pytest.mark.parametrize(
+    "module, section",
+    [("cheetah_reproduce", "cheetah"), ("mql_reproduce", "mql"), ("ml1_reproduce", "ml1"), ("report", "plans"),
+     ("report", "navigation-table4")],
+)  # fmt: skip
+def test_every_generated_section_of_the_results_page_is_what_the_run_files_give(module, section, monkeypatch):
+    """Each generated block of docs/results.md, rebuilt from benchmarks/results/ (figures not written), equals the file."""
+    results = (ROOT / "docs" / "results.md").read_text()
+    benchmark = _benchmark_module(module)
+    monkeypatch.setattr(benchmark, "save_figure", lambda *args, **kwargs: None)
+    if module == "report":
+        for plot in ("plot_curves", "plot_paths", "plot_exact_vs_subsampled"):  # their image paths, nothing drawn
+            monkeypatch.setattr(benchmark, plot, lambda *args: str(args[-1].relative_to(ROOT)))
+        built = benchmark.plans_section() if section == "plans" else benchmark.navigation_section(benchmark.load_runs())
+    else:
+        captured: dict[str, str] = {}
+        monkeypatch.setattr(
+            benchmark, "write_results_section", lambda lines, name: captured.setdefault(name, "\n".join(lines).rstrip())
+        )
+        benchmark.report(None)
+        built = captured[section]
+    assert built == _block(results, section), f"regenerate the {section} section of docs/results.md"
+
+
 def test_a_continued_runs_log_starts_with_its_base_runs_rows(tmp_path):
     cheetah = _benchmark_module("cheetah_reproduce")
     base, new = tmp_path / "base.csv", tmp_path / "progress.csv"

@@ -56,12 +56,15 @@ sb3_meta/HalfCheetahDir-v0:
   gae_lambda: 1.0                # rllab MAML scripts
 
 sb3_meta/HalfCheetahVel-v0:
-  # MAML locomotion (cheetah goal velocity, U[0, 3] as in the paper's forward/backward velocity task family).
+  # MAML locomotion (cheetah goal velocity): target velocities U[0, 2], the MAML paper's range (the benchmark runs');
+  # the env's own default U[0, 3] is ProMP's and PEARL's.
   n_timesteps: !!float 1.6e8     # 500 iterations x 40 x 20 x 200 x 2
   n_envs: 20                     # not a paper setting
   policy: 'MlpPolicy'
   policy_kwargs: "dict(net_arch=[100, 100], activation_fn=nn.ReLU)"   # MAML: 2 x 100 ReLU
   adapt_layers: head                    # ANIL (Raghu et al. 2020): only the action head (and log-std) adapts, MAML's settings otherwise
+  env_kwargs:
+    velocity_range: [0.0, 2.0]   # MAML's range
   normalize: false               # MAML: no normalisation
   meta_batch_size: 40            # MAML: 40 tasks
   episodes_per_task: 20          # MAML: 20 trajectories

@@ -23,9 +23,9 @@ sb3_meta/Navigation2D-v0:
   episodes_per_task: 20          # MAML
   inner_lr: 0.1                  # MAML / ProMP: inner_lr 0.1
   inner_steps: 1                 # MAML / ProMP: one inner step
-  learning_rate: !!float 1e-3    # ProMP: Adam learning_rate 1e-3
+  learning_rate: !!float 3e-4    # the benchmark runs' (ProMP's code: 1e-3)
   n_epochs: 5                    # ProMP: num_promp_steps 5
-  clip_range: 0.3                # ProMP: clip_eps 0.3
+  clip_range: 0.2                # the benchmark runs' (ProMP's code: clip_eps 0.3)
   gamma: 0.99                    # ProMP: discount 0.99
   gae_lambda: 1.0                # ProMP: gae_lambda 1
   callback:
