@@ -82,12 +82,15 @@ def plan_run_names(plan: dict[str, Any]) -> list[str]:
 
 
 def run_status(benchmark: str, run: str) -> str:
-    """``done``, ``evaluated`` (done and meta-tested), ``not finished`` (started, no final model) or ``not started``."""
+    """``done``, ``evaluated`` (done and meta-tested), ``stopped after k iterations`` (stopped by hand, its run.json
+    says why), ``not finished`` (started, still running or killed) or ``not started``."""
     folder = RESULTS / benchmark / run
     run_file = folder / "run.json"
     if not run_file.exists():
         return "not started"
     record = yaml.safe_load(run_file.read_text())  # JSON is YAML
+    if record.get("status") == "stopped":
+        return f"stopped after {record['iterations_done']} of {record['iterations']} iterations"
     if record.get("status") != "done":
         return "not finished"
     evaluated = (folder / "eval.json").exists() or (folder / "evaluations.json").exists()
