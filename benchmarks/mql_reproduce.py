@@ -104,10 +104,10 @@ READING: dict[str, str] = {
         "direction, reaches 633 and 756 and is still rising. TD3-context matches or beats it (scores 1.00 and 1.04) and"
         " MQL's adaptation adds 30 on top (1.05 and 1.08; 1.07 on average), so the ≥ 0.5 target and the 0.8 stretch are"
         " met on both seeds. Two cautions: the upper anchor is under-trained at this budget (a score near or above 1 "
-        "says the anchor, not MQL, is the limit), and on both seeds the context models run forward much better than "
-        "backward (about 860-1140 against 390-460 before adaptation) where the oracle is more even (570-800), which the"
-        " means hide. On seed 1 the adaptation helped the backward runs (about +90) and cost the forward ones a little "
-        "(about -40); on seed 0 it helped all four by 3 to 66. ESS stays near 0.4-0.55 on these tasks (λ 0.45-0.6): the "
+        "says the anchor, not MQL, is the limit), and on both seeds the context models run backward much better than "
+        "forward where the oracle is more even, which the means hide (the per-task table above has the numbers). On "
+        "seed 1 the adaptation helped the forward runs and cost the backward ones a little; on seed 0 it helped all "
+        "four. ESS stays near 0.4-0.55 on these tasks (λ 0.45-0.6): the "
         "held-out directions are the train directions, so the new episode looks like meta-training data, as it should. "
         "The context model is the long pole (67-68 min against 15-18 for each TD3 anchor, the GRU's cost, see the "
         "timing section above)."
@@ -301,6 +301,27 @@ def _runs(env_name: str) -> dict[tuple[str, int], tuple[dict[str, Any], list[dic
     return runs
 
 
+def _per_task_lines(runs: dict[tuple[str, int], tuple[dict[str, Any], list[dict[str, Any]]]], seeds: list[int]) -> list[str]:
+    """The final evaluation per held-out task (mean over its repeats): oracle, TD3-context, MQL, MQL's change."""
+    lines = [
+        "Final evaluation per held-out task (the mean over its repeats): oracle TD3, TD3-context, MQL, and what MQL's "
+        "adaptation changed:",
+        "",
+        "| seed | task | oracle TD3 | TD3-context | MQL | MQL − TD3-context |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for seed in seeds:
+        record, context = runs[("context", seed)]
+        oracle = runs[("oracle", seed)][1][-1]["oracle"]
+        by_task: dict[str, list[tuple[float, float, float]]] = {}
+        for task, o, c, m in zip(record["test_tasks"], oracle, context[-1]["TD3-context"], context[-1]["MQL"]):
+            by_task.setdefault(task, []).append((o, c, m))
+        for task, values in by_task.items():
+            o, c, m = np.mean(values, axis=0)
+            lines.append(f"| {seed} | {task} | {o:.1f} | {c:.1f} | {m:.1f} | {m - c:+.1f} |")
+    return lines
+
+
 def report(args: argparse.Namespace) -> None:
     import matplotlib.pyplot as plt
 
@@ -312,7 +333,11 @@ def report(args: argparse.Namespace) -> None:
         "env step, batch 128, 2x128 ReLU, lr 1e-3, Gaussian exploration 0.1, policy delay 2; context: H=20, GRU 15. "
         "Adaptation: 100 TD3 steps on the new episode, then 100 β-weighted proximal steps on 5 x 128 meta-train "
         "transitions (β clipped at 1, λ = 1 − ESS). Evaluation: one deterministic episode per held-out task; the final "
-        "row is the last evaluation. Score = (R − R_TD3) / (R_oracle − R_TD3), anchors from the same seed.",
+        "row is the last evaluation. Score = (R − R_TD3) / (R_oracle − R_TD3), anchors from the same seed: our summary, "
+        "not a number of the MQL paper, and weak where the oracle is still rising; the raw returns are the result. The "
+        "MQL paper (Fakoor et al. 2020) reports these tasks (PEARL's, cheetah_vel U[0, 3]) as learning curves over "
+        "millions of env steps, not as a table; no value at 200k steps is read off them here, so no published number "
+        "is compared.",
         "",
         "| env | seed | env steps | wall (td3 / oracle / context) | TD3 | oracle TD3 | TD3-context | MQL "
         "| score TD3-context | score MQL | ESS / λ | target (MQL score) | date |",
@@ -389,7 +414,7 @@ def report(args: argparse.Namespace) -> None:
         lines += ["", f"![MQL on {env_name}](img/{image.name})", ""]
         machine_line = {runs[key][0]["machine"] for key in runs}
         lines.append(f"Machine: {', '.join(sorted(machine_line))}; one torch thread per run, two runs at a time.")
-        lines += ["", READING.get(env_name, ""), ""]
+        lines += ["", *_per_task_lines(runs, seeds), "", READING.get(env_name, ""), ""]
     print(write_results_section(lines, "mql"))
 
 
