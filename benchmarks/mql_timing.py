@@ -3,7 +3,8 @@
 Both models fill their replay buffers with the same number of random HalfCheetahVel transitions, then
 time ``train(gradient_steps, batch_size)`` (SB3's TD3 update loop; MQL's adds the history gathers and
 the GRU passes of actor, critic and their targets). MQL runs its compiled GRU kernel
-(``sb3_meta.mql.native_gru``) and, in the same process, ``nn.GRU`` (the kernel switched off) for comparison.
+(``gru_backend="native"``, ``sb3_meta.mql.native_gru``) and, in the same process, ``nn.GRU`` (the kernel
+switched off, as the default ``gru_backend="torch"`` runs) for comparison.
 Goal of the issue: the context costs at most 2x at H=20.
 
     python benchmarks/mql_timing.py --history-length 1 20 --gradient-steps 200 --repeats 3
@@ -55,7 +56,7 @@ def kernel(enabled: bool) -> Iterator[None]:
 def gru_milliseconds(batch: int, length: int, units: int, input_dim: int, n_encoders: int, repeats: int) -> dict[str, float]:
     """The context encoders alone (one, or several fused into one call as MQL's two targets are):
     best ms of a forward + backward pass and of a gradient-free forward, with the kernel and with nn.GRU."""
-    encoders = [ContextEncoder(input_dim, units) for _ in range(n_encoders)]
+    encoders = [ContextEncoder(input_dim, units, gru_backend="native") for _ in range(n_encoders)]
     history = th.randn(batch, length, input_dim)
 
     def contexts() -> th.Tensor:
@@ -100,7 +101,12 @@ def main() -> None:
     print("| --- | --- | --- | --- | --- | --- |")
     for length in args.history_length:
         mql = MQL(
-            "MlpPolicy", sb3_meta.HalfCheetahVelEnv(seed=0), history_length=length, context_size=args.context_size, **common
+            "MlpPolicy",
+            sb3_meta.HalfCheetahVelEnv(seed=0),
+            history_length=length,
+            context_size=args.context_size,
+            gru_backend="native",
+            **common,
         )
         mql.learn(args.fill)
         runs = {"td3": (td3, True), "kernel": (mql, True), "nn.GRU": (mql, False)}

@@ -372,7 +372,7 @@ def test_native_gru_equals_nn_gru(batch, steps, units):
     weights = _gru_weights(6, units)
     history = (2 * th.randn(batch, steps, 6)).requires_grad_()
     reference = native_gru._reference(history, *weights)
-    native = native_gru.gru_final_hidden(history, *weights)
+    native = native_gru.gru_final_hidden(history, *weights, backend="native")
     assert native.grad_fn is not None and type(native.grad_fn).__name__ == "_GRUBackward"
     th.testing.assert_close(native, reference, rtol=1e-5, atol=1e-6)
     upstream = th.randn_like(reference)
@@ -394,52 +394,61 @@ def test_native_gru_nan_and_fallbacks():
     # a non-contiguous window (every other step of a longer one) gives what its contiguous copy gives
     longer = th.randn(8, 12, 4)
     th.testing.assert_close(
-        native_gru.gru_final_hidden(longer[:, ::2], *weights), native_gru._reference(longer[:, ::2].contiguous(), *weights)
+        native_gru.gru_final_hidden(longer[:, ::2], *weights, backend="native"),
+        native_gru._reference(longer[:, ::2].contiguous(), *weights),
     )
     # wrong shapes are refused before any pointer reaches the kernel
     short_hh, narrow_ih, short_bias = weights[1][:-1], weights[0][:, :3], weights[3][:6]
     for bad in ([weights[0], short_hh, *weights[2:]], [narrow_ih, *weights[1:]], [*weights[:3], short_bias]):
         with pytest.raises(ValueError, match="gru_final_hidden needs"):
-            native_gru.gru_final_hidden(history, *bad)
+            native_gru.gru_final_hidden(history, *bad, backend="native")
     history[3, 2, 1] = float("nan")
-    hidden = native_gru.gru_final_hidden(history, *weights)
+    hidden = native_gru.gru_final_hidden(history, *weights, backend="native")
     assert th.isnan(hidden[3]).all() and th.isfinite(hidden[[0, 1, 2, 4, 5, 6, 7]]).all()
     # gradients only where asked (here: the recurrent weight alone), and none through a no-grad call
     weight_hh = weights[1]
-    (grad,) = th.autograd.grad(native_gru.gru_final_hidden(history[:3], *weights).sum(), [weight_hh])
+    (grad,) = th.autograd.grad(native_gru.gru_final_hidden(history[:3], *weights, backend="native").sum(), [weight_hh])
     assert grad.shape == weight_hh.shape and th.isfinite(grad).all()
     with th.no_grad():
-        assert native_gru.gru_final_hidden(history, *weights).grad_fn is None
+        assert native_gru.gru_final_hidden(history, *weights, backend="native").grad_fn is None
     # float64 runs nn.GRU (and second-order gradients work there)
     doubles = [w.detach().double().requires_grad_() for w in weights]
-    out = native_gru.gru_final_hidden(history[:3].double(), *doubles)
+    out = native_gru.gru_final_hidden(history[:3].double(), *doubles, backend="native")
     assert out.dtype == th.float64 and out.grad_fn is not None and type(out.grad_fn).__name__ != "_GRUBackward"
-    assert th.autograd.gradcheck(lambda *w: native_gru.gru_final_hidden(history[:2, :3].double(), *w), doubles)
+    assert th.autograd.gradcheck(
+        lambda *w: native_gru.gru_final_hidden(history[:2, :3].double(), *w, backend="native"), doubles
+    )
 
 
-@pytest.mark.parametrize("setting", ["switched off", "no compiler"])
+@pytest.mark.parametrize("setting", ["default", "no compiler"])
 def test_native_gru_falls_back_to_nn_gru(setting, tmp_path):
+    """By default nothing is compiled and nn.GRU runs; asked for, the kernel falls back to nn.GRU without a compiler."""
     import os
     import subprocess
     import sys
 
+    backend = "torch" if setting == "default" else "native"
     code = (
         "import warnings, torch as th; warnings.simplefilter('always')\n"
         "from sb3_meta.mql import native_gru\n"
         "gru = th.nn.GRU(3, 4, batch_first=True); x = th.randn(5, 6, 3)\n"
         "w = [gru.weight_ih_l0, gru.weight_hh_l0, gru.bias_ih_l0, gru.bias_hh_l0]\n"
-        "assert th.equal(native_gru.gru_final_hidden(x, *w), gru(x)[1][0])\n"
-        "from sb3_meta.mql import ContextEncoder; e = ContextEncoder(3, 4)\n"
+        f"assert th.equal(native_gru.gru_final_hidden(x, *w, backend={backend!r}), gru(x)[1][0])\n"
+        "from sb3_meta.mql import ContextEncoder\n"
+        f"e = ContextEncoder(3, 4) if {backend!r} == 'torch' else ContextEncoder(3, 4, gru_backend={backend!r})\n"
         "assert th.equal(e(x), e.gru(x)[1][0])\n"
-        "print(native_gru.available())"
+        "print(native_gru._library.cache_info().currsize)\n"
+        f"assert {backend!r} == 'torch' or not native_gru.available()"
     )
-    env = {**os.environ, "SB3_META_CACHE_DIR": str(tmp_path)}
-    env.update({"SB3_META_NATIVE_GRU": "0"} if setting == "switched off" else {"CC": str(tmp_path / "no-such-cc")})
+    env = {k: v for k, v in os.environ.items() if k != "SB3_META_NATIVE_GRU"}
+    env["SB3_META_CACHE_DIR"] = str(tmp_path)
+    if setting == "no compiler":
+        env["CC"] = str(tmp_path / "no-such-cc")
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == "False"
-    assert ("could not build the GRU kernel" in out.stderr) == (setting == "no compiler")
-    assert not list(tmp_path.glob("*.so"))
+    assert out.stdout.strip() == ("0" if setting == "default" else "1")  # by default, no attempt to build the kernel
+    assert ("could not use the GRU kernel" in out.stderr) == (setting == "no compiler")
+    assert not list(tmp_path.iterdir())
 
 
 def test_mql_updates_equal_with_and_without_the_gru_kernel(monkeypatch):
@@ -447,7 +456,7 @@ def test_mql_updates_equal_with_and_without_the_gru_kernel(monkeypatch):
     (fused target encoders, the actor step's detached critic context, weights to every encoder)."""
     from sb3_meta.mql import native_gru
 
-    model = navigation_model(history_length=6, context_size=5).learn(120)
+    model = navigation_model(history_length=6, context_size=5, gru_backend="native").learn(120)
     optimizers = (model.actor.optimizer, model.critic.optimizer)
     start = (copy.deepcopy(model.policy.state_dict()), [copy.deepcopy(o.state_dict()) for o in optimizers], model._n_updates)
     results = []

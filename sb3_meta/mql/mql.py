@@ -22,6 +22,7 @@ from sb3_meta.common.checks import check_count, check_number, check_range, finit
 from sb3_meta.common.save_util import AtomicSaveLoadMixin
 from sb3_meta.mql.adaptation import MQLAdaptationMixin, ParameterSnapshot
 from sb3_meta.mql.buffers import ContextReplayBuffer, ContextReplayBufferSamples
+from sb3_meta.mql.native_gru import resolve_gru_backend
 from sb3_meta.mql.policies import ContextActor, ContextCritic, MlpPolicy, MQLPolicy, fused_contexts
 from sb3_meta.vec_env import TaskVecEnv, as_task_vec_env, get_task_vec_env
 
@@ -85,6 +86,10 @@ class MQL(MQLAdaptationMixin, AtomicSaveLoadMixin, TD3):
     :param propensity_use_observations: append the observation to the context as classifier features
     :param proximal_coef: a fixed λ instead of 1 − ESS
     :param normalize_beta: divide β by its batch mean in the weighted updates
+    :param gru_backend: how the context encoders run their GRU: ``"torch"`` (``nn.GRU``) or ``"native"`` (the
+        recurrence in a C kernel compiled on first use, CPU float32 only; see :mod:`sb3_meta.mql.native_gru`);
+        ``None``: ``"native"`` if the environment variable ``SB3_META_NATIVE_GRU`` is ``1``, else ``"torch"``.
+        Saved with the model; ``load(..., gru_backend=...)`` changes it
     :param n_envs: sub-environments when ``env`` is an id
     :param stats_window_size: as in TD3
     :param tensorboard_log: TensorBoard log folder
@@ -138,6 +143,7 @@ class MQL(MQLAdaptationMixin, AtomicSaveLoadMixin, TD3):
         propensity_use_observations: bool = False,
         proximal_coef: float | None = None,
         normalize_beta: bool = False,
+        gru_backend: str | None = None,
         n_envs: int | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -148,6 +154,7 @@ class MQL(MQLAdaptationMixin, AtomicSaveLoadMixin, TD3):
         _init_setup_model: bool = True,
     ) -> None:
         history_length = check_count("history_length", history_length)
+        self.gru_backend = resolve_gru_backend(gru_backend)
         episodes_per_task = check_count("episodes_per_task", episodes_per_task)
         adaptation_batch_multiplier = check_count("adaptation_batch_multiplier", adaptation_batch_multiplier)
         context_size = check_count("context_size", context_size)
@@ -233,6 +240,8 @@ class MQL(MQLAdaptationMixin, AtomicSaveLoadMixin, TD3):
 
     # Set-up, save, load
     def _setup_model(self) -> None:
+        self.gru_backend = resolve_gru_backend(self.gru_backend)  # also a value given to load()
+        self.policy_kwargs["gru_backend"] = self.gru_backend
         super()._setup_model()
         #: task id -> task, for the tasks that still have transitions in the replay buffer (or run in a sub-env)
         self.seen_tasks: dict[int, Any] = dict(getattr(self, "seen_tasks", None) or {})

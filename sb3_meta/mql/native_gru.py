@@ -1,15 +1,15 @@
-"""The final hidden state of a one-layer GRU, with a compiled CPU kernel for the recurrence.
+"""The final hidden state of a one-layer GRU, through ``nn.GRU`` or, as an option, a compiled CPU kernel.
 
-On CPU, ``nn.GRU`` over MQL's windows (batch 256, ``H = 20``, 15 units) is bound by the ~20 small tensor
-operations of each time step, forward and backward: they took about half of an MQL gradient step.
-:func:`gru_final_hidden` runs the recurrence in ``gru_kernel.c`` instead (one call forward, one backward;
-the input projections and the weight gradients stay single torch matrix products), with the same equations
-and results equal to ``nn.GRU``'s to float32 rounding (``tests/test_mql.py`` checks values and gradients).
+:func:`gru_final_hidden` runs ``nn.GRU`` by default (``backend="torch"``). With ``backend="native"`` it runs the
+recurrence in ``gru_kernel.c`` instead (one call forward, one backward; the input projections and the weight
+gradients stay single torch matrix products), with the same equations and results equal to ``nn.GRU``'s to
+float32 rounding.
 
 The kernel is compiled on first use with the system C compiler (``$CC``, else ``cc``) into
-``$SB3_META_CACHE_DIR`` (default ``~/.cache/sb3_meta``), for the machine it runs on. Without a compiler,
-for tensors that are not float32 on CPU (CUDA, float64), or with ``SB3_META_NATIVE_GRU=0``, the same
-function runs ``nn.GRU``.
+``$SB3_META_CACHE_DIR`` (default ``~/.cache/sb3_meta``), for the machine it runs on. It is loaded only from a
+folder and a file that belong to the current user, are not writable by group or others and are not symbolic
+links. Without a compiler, when the library cannot be built or trusted, and for tensors that are not float32
+on CPU (CUDA, float64), ``nn.GRU`` runs.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ import os
 import platform
 import shlex
 import shutil
+import stat
 import subprocess
 import tempfile
 import warnings
@@ -33,15 +34,37 @@ from torch import nn
 from torch.autograd.function import once_differentiable
 from torch.func import functional_call
 
-__all__ = ["available", "gru_final_hidden"]
+__all__ = ["GRU_BACKENDS", "available", "gru_final_hidden", "resolve_gru_backend"]
+
+#: The values of ``backend`` / ``gru_backend``: ``"torch"`` runs ``nn.GRU``, ``"native"`` the compiled kernel.
+GRU_BACKENDS = ("torch", "native")
+#: The environment variable that picks the backend where none is given (``1``: ``"native"``, ``0``: ``"torch"``).
+BACKEND_VARIABLE = "SB3_META_NATIVE_GRU"
 
 _SOURCE = Path(__file__).with_name("gru_kernel.c")
 # No -ffast-math (NaN must stay NaN); -fno-trapping-math only lets the compiler vectorise the clamps of exp.
 _FLAGS = ("-O3", "-fno-trapping-math", "-shared", "-fPIC")
 
 
+def resolve_gru_backend(backend: str | None) -> str:
+    """The GRU backend to use: ``backend`` itself if it is one of :data:`GRU_BACKENDS`; for ``None``,
+    ``"native"`` if the environment variable ``SB3_META_NATIVE_GRU`` is ``1``, else ``"torch"``.
+
+    :param backend: ``"torch"``, ``"native"`` or ``None``
+    :raises ValueError: for any other value, or an ``SB3_META_NATIVE_GRU`` other than ``0``, ``1`` or empty
+    """
+    if backend is None:
+        setting = os.environ.get(BACKEND_VARIABLE, "").strip()
+        if setting not in ("", "0", "1"):
+            raise ValueError(f"{BACKEND_VARIABLE} must be 1 (the compiled GRU kernel) or 0 (nn.GRU), got {setting!r}.")
+        return "native" if setting == "1" else "torch"
+    if backend not in GRU_BACKENDS:
+        raise ValueError(f"gru_backend must be one of {', '.join(map(repr, GRU_BACKENDS))}, got {backend!r}.")
+    return backend
+
+
 def available() -> bool:
-    """Whether the compiled kernel is in use for float32 CPU tensors (compiles it on the first call)."""
+    """Whether the compiled kernel can run ``backend="native"`` (builds and loads it on the first call)."""
     return _library() is not None
 
 
@@ -64,6 +87,7 @@ def gru_final_hidden(
     bias_ih: th.Tensor,
     bias_hh: th.Tensor,
     fallback: nn.GRU | None = None,
+    backend: str = "torch",
 ) -> th.Tensor:
     """The final hidden state ``(B, U)`` of a one-layer GRU started from zeros over ``history (B, T, F)``.
 
@@ -71,6 +95,8 @@ def gru_final_hidden(
     ``bias_hh_l0``); gradients flow to every argument that requires them (first order only on the
     compiled path).
 
+    :param backend: ``"torch"`` (``nn.GRU``) or ``"native"`` (the compiled kernel where it applies: float32 CPU
+        tensors and a kernel that could be built and loaded; ``nn.GRU`` elsewhere)
     :param fallback: the ``nn.GRU`` these weights belong to, called itself where the kernel does not run
         (cuDNN on CUDA); without it, ``nn.GRU`` runs the weights through ``torch.func.functional_call``
     """
@@ -88,7 +114,9 @@ def gru_final_hidden(
             "gru_final_hidden needs history (B, T, F), weight_ih (3U, F), weight_hh (3U, U), biases (3U,); got "
             + ", ".join(str(tuple(t.shape)) for t in tensors)
         )
-    if _kernel_applies(*tensors):
+    if backend not in GRU_BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(map(repr, GRU_BACKENDS))}, got {backend!r}.")
+    if backend == "native" and _kernel_applies(*tensors):
         return _GRU.apply(*tensors)
     if fallback is not None:
         return fallback(history)[1][-1]
@@ -166,8 +194,6 @@ class _GRU(th.autograd.Function):
 
 @functools.cache
 def _library() -> ctypes.CDLL | None:
-    if os.environ.get("SB3_META_NATIVE_GRU", "1") == "0":
-        return None
     found = shutil.which("cc") or shutil.which("gcc")
     compiler = shlex.split(os.environ["CC"]) if os.environ.get("CC") else [found] if found else None
     if not compiler:
@@ -175,15 +201,33 @@ def _library() -> ctypes.CDLL | None:
         return None
     try:
         path = _build(compiler)
+        untrusted = _untrusted(path, "file")
+        if untrusted:
+            raise OSError(f"refusing to load {path}: {untrusted}")
         library = ctypes.CDLL(str(path))
-    except (OSError, subprocess.SubprocessError) as error:
-        warnings.warn(f"sb3_meta: could not build the GRU kernel ({error}); MQL's context encoders run nn.GRU.", stacklevel=3)
+        size, pointer = ctypes.c_long, ctypes.c_void_p
+        library.gru_forward.argtypes = [size] * 3 + [pointer] * 6
+        library.gru_backward.argtypes = [size] * 3 + [pointer] * 7
+        library.gru_forward.restype = library.gru_backward.restype = None
+    except (OSError, AttributeError, subprocess.SubprocessError) as error:  # AttributeError: a symbol is missing
+        warnings.warn(f"sb3_meta: could not use the GRU kernel ({error}); MQL's context encoders run nn.GRU.", stacklevel=3)
         return None
-    size, pointer = ctypes.c_long, ctypes.c_void_p
-    library.gru_forward.argtypes = [size] * 3 + [pointer] * 6
-    library.gru_backward.argtypes = [size] * 3 + [pointer] * 7
-    library.gru_forward.restype = library.gru_backward.restype = None
     return library
+
+
+def _untrusted(path: Path, kind: str) -> str | None:
+    """Why ``path`` (a ``"file"`` or a ``"folder"``) must not be trusted, or ``None``: it must be a regular file or
+    folder, not a symbolic link, owned by the current user and not writable by group or others."""
+    info = os.lstat(path)
+    regular = stat.S_ISREG(info.st_mode) if kind == "file" else stat.S_ISDIR(info.st_mode)
+    if stat.S_ISLNK(info.st_mode) or not regular:
+        return f"it is not a regular {kind} (a symbolic link or another kind of entry)"
+    user = getattr(os, "getuid", lambda: None)()
+    if user is not None and info.st_uid != user:
+        return f"it belongs to user id {info.st_uid}, not to the current user ({user})"
+    if info.st_mode & 0o022:
+        return f"it is writable by group or others (mode {stat.S_IMODE(info.st_mode):o})"
+    return None
 
 
 def _build(compiler: list[str]) -> Path:
@@ -194,8 +238,8 @@ def _build(compiler: list[str]) -> Path:
     name = f"gru_kernel-{key.hexdigest()[:16]}.so"
     directory = _cache_dir()
     path = directory / name
-    if path.exists():
-        return path
+    if os.path.lexists(path):
+        return path  # checked by the caller before it is loaded
     handle, partial_name = tempfile.mkstemp(prefix=f"{name}.", suffix=".partial", dir=directory)
     os.close(handle)
     partial = Path(partial_name)
@@ -205,6 +249,7 @@ def _build(compiler: list[str]) -> Path:
             command = [*compiler, *attempt, "-o", str(partial), str(_SOURCE), "-lm"]
             result = subprocess.run(command, capture_output=True, timeout=120)
             if result.returncode == 0:
+                os.chmod(partial, 0o700)  # whatever the umask: a library others can write is never loaded
                 os.replace(partial, path)  # atomic: concurrent builders (test workers) never see half a file
                 return path
             errors = result.stderr.decode(errors="replace").strip()
@@ -216,7 +261,8 @@ def _build(compiler: list[str]) -> Path:
 def _cache_dir() -> Path:
     """``$SB3_META_CACHE_DIR``, else ``~/.cache/sb3_meta`` (``$XDG_CACHE_HOME``), else a folder in the temp dir.
 
-    The folder must belong to this user and not be writable by others: a library found there gets loaded.
+    The folder must be a real folder (not a symbolic link) that belongs to this user and is not writable by
+    group or others: a library found there gets loaded.
     """
     user = getattr(os, "getuid", lambda: None)()
     configured = os.environ.get("SB3_META_CACHE_DIR")
@@ -225,16 +271,17 @@ def _cache_dir() -> Path:
         with contextlib.suppress(RuntimeError):  # no home folder
             candidates.append(Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "sb3_meta")
         candidates.append(Path(tempfile.gettempdir()) / f"sb3_meta-{user}")
+    refused = []
     for directory in candidates:
         try:
             directory.mkdir(mode=0o700, parents=True, exist_ok=True)
-            info = directory.stat()
-        except OSError:
-            continue
-        private = user is None or (info.st_uid == user and not info.st_mode & 0o022)
-        if private and os.access(directory, os.W_OK):
+            untrusted = _untrusted(directory, "folder") or (None if os.access(directory, os.W_OK) else "not writable")
+        except OSError as error:
+            untrusted = str(error)
+        if not untrusted:
             return directory
-    raise OSError(f"no private, writable cache folder for the GRU kernel among {[str(c) for c in candidates]}")
+        refused.append(f"{directory} ({untrusted})")
+    raise OSError(f"no private, writable cache folder for the GRU kernel: {'; '.join(refused)}")
 
 
 def _cpu_identity() -> bytes:

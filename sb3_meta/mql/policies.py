@@ -15,7 +15,7 @@ from stable_baselines3.td3.policies import Actor, TD3Policy
 from torch import nn
 
 from sb3_meta.mql.buffers import history_dim
-from sb3_meta.mql.native_gru import gru_final_hidden
+from sb3_meta.mql.native_gru import gru_final_hidden, resolve_gru_backend
 
 __all__ = ["ContextActor", "ContextCritic", "ContextEncoder", "MQLPolicy", "MlpPolicy", "fused_contexts"]
 
@@ -23,22 +23,24 @@ __all__ = ["ContextActor", "ContextCritic", "ContextEncoder", "MQLPolicy", "MlpP
 class ContextEncoder(nn.Module):
     """A GRU over a history window ``(B, H, F)``; the context ``z`` is its final hidden state ``(B, hidden_size)``.
 
-    Zero padding before an episode's start is run through the GRU like any other input. On CPU the recurrence
-    runs in a compiled kernel (:func:`~sb3_meta.mql.native_gru.gru_final_hidden`), equal to ``nn.GRU``.
+    Zero padding before an episode's start is run through the GRU like any other input.
 
     :param input_dim: size ``F`` of one history element
     :param hidden_size: size of ``z``
+    :param gru_backend: ``"torch"`` runs ``nn.GRU``; ``"native"`` runs the recurrence in the compiled CPU kernel
+        (:func:`~sb3_meta.mql.native_gru.gru_final_hidden`, equal to ``nn.GRU`` to float32 rounding)
     """
 
-    def __init__(self, input_dim: int, hidden_size: int) -> None:
+    def __init__(self, input_dim: int, hidden_size: int, gru_backend: str = "torch") -> None:
         super().__init__()
+        self.gru_backend = resolve_gru_backend(gru_backend)
         self.gru = nn.GRU(input_dim, hidden_size, batch_first=True)
 
     def forward(self, history: th.Tensor) -> th.Tensor:
         gru = self.gru
         weights: list[th.Tensor] = [gru.weight_ih_l0, gru.weight_hh_l0, gru.bias_ih_l0, gru.bias_hh_l0]  # type: ignore[list-item]
         weight_ih, weight_hh, bias_ih, bias_hh = weights
-        return gru_final_hidden(history, weight_ih, weight_hh, bias_ih, bias_hh, fallback=gru)
+        return gru_final_hidden(history, weight_ih, weight_hh, bias_ih, bias_hh, fallback=gru, backend=self.gru_backend)
 
 
 def fused_contexts(encoders: Sequence[ContextEncoder], history: th.Tensor) -> list[th.Tensor]:
@@ -46,7 +48,7 @@ def fused_contexts(encoders: Sequence[ContextEncoder], history: th.Tensor) -> li
 
     The GRUs are stacked into one whose recurrent weights are block-diagonal, so each block sees only its
     own hidden units: the outputs equal separate calls, while the per-call overhead is paid once.
-    Gradients flow to every encoder.
+    Gradients flow to every encoder. The compiled kernel runs if every encoder's ``gru_backend`` is ``"native"``.
 
     :param encoders: context encoders with inputs of the same size
     :param history: ``(B, H, F)``
@@ -65,7 +67,8 @@ def fused_contexts(encoders: Sequence[ContextEncoder], history: th.Tensor) -> li
     weight_hh = th.cat([th.block_diag(*gate_rows(1, gate)) for gate in range(3)])
     bias_ih = th.cat([row for gate in range(3) for row in gate_rows(2, gate)])
     bias_hh = th.cat([row for gate in range(3) for row in gate_rows(3, gate)])
-    hidden = gru_final_hidden(history, weight_ih, weight_hh, bias_ih, bias_hh)
+    backend = "native" if all(encoder.gru_backend == "native" for encoder in encoders) else "torch"
+    hidden = gru_final_hidden(history, weight_ih, weight_hh, bias_ih, bias_hh, backend=backend)
     return list(th.split(hidden, sizes, dim=1))
 
 
@@ -74,6 +77,7 @@ class ContextActor(Actor):
 
     :param history_dim: size of one history element
     :param context_size: size of ``z`` (GRU hidden units)
+    :param gru_backend: the context encoder's (see :class:`ContextEncoder`)
     """
 
     context_encoder: ContextEncoder | None
@@ -89,6 +93,7 @@ class ContextActor(Actor):
         normalize_images: bool = True,
         history_dim: int = 0,
         context_size: int = 0,
+        gru_backend: str = "torch",
     ) -> None:
         super().__init__(
             observation_space,
@@ -102,11 +107,12 @@ class ContextActor(Actor):
         self.features_dim = features_dim
         self.history_dim = history_dim
         self.context_size = context_size
-        self.context_encoder = ContextEncoder(history_dim, context_size) if context_size > 0 else None
+        self.gru_backend = resolve_gru_backend(gru_backend)
+        self.context_encoder = ContextEncoder(history_dim, context_size, self.gru_backend) if context_size > 0 else None
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        data.update(history_dim=self.history_dim, context_size=self.context_size)
+        data.update(history_dim=self.history_dim, context_size=self.context_size, gru_backend=self.gru_backend)
         return data
 
     def forward(  # type: ignore[override]
@@ -128,6 +134,7 @@ class ContextCritic(ContinuousCritic):
 
     :param history_dim: size of one history element
     :param context_size: size of ``z`` (0: plain critics)
+    :param gru_backend: the context encoder's (see :class:`ContextEncoder`)
     """
 
     context_encoder: ContextEncoder | None
@@ -145,6 +152,7 @@ class ContextCritic(ContinuousCritic):
         share_features_extractor: bool = False,
         history_dim: int = 0,
         context_size: int = 0,
+        gru_backend: str = "torch",
     ) -> None:
         super().__init__(
             observation_space,
@@ -157,7 +165,7 @@ class ContextCritic(ContinuousCritic):
             n_critics,
             share_features_extractor,
         )
-        self.context_encoder = ContextEncoder(history_dim, context_size) if context_size > 0 else None
+        self.context_encoder = ContextEncoder(history_dim, context_size, gru_backend) if context_size > 0 else None
 
     def _context(self, history: th.Tensor | None, context: th.Tensor | None) -> th.Tensor | None:
         if self.context_encoder is None or context is not None:
@@ -195,6 +203,8 @@ class MQLPolicy(TD3Policy):
 
     :param history_length: window length ``H``
     :param context_size: GRU hidden units (size of ``z``); 0 builds plain TD3 networks
+    :param gru_backend: how the context encoders run their GRU: ``"torch"`` (``nn.GRU``) or ``"native"`` (the
+        compiled CPU kernel, see :class:`ContextEncoder`)
     :param share_features_extractor: must be ``False`` (each network has its own extractor and context)
 
     The other parameters are TD3Policy's.
@@ -221,6 +231,7 @@ class MQLPolicy(TD3Policy):
         optimizer_kwargs: dict[str, Any] | None = None,
         n_critics: int = 2,
         share_features_extractor: bool = False,
+        gru_backend: str = "torch",
     ) -> None:
         if not isinstance(observation_space, spaces.Box) or len(observation_space.shape or ()) != 1:
             raise ValueError(f"MQL's policies take flat Box observations, got {observation_space}.")
@@ -230,6 +241,7 @@ class MQLPolicy(TD3Policy):
             raise ValueError(f"Need history_length >= 1 and context_size >= 0, got {history_length} and {context_size}.")
         self.history_length = int(history_length)
         self.context_size = int(context_size)
+        self.gru_backend = resolve_gru_backend(gru_backend)
         self.history_dim = history_dim(observation_space, action_space)
         super().__init__(
             observation_space,
@@ -252,16 +264,20 @@ class MQLPolicy(TD3Policy):
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        data.update(history_length=self.history_length, context_size=self.context_size)
+        data.update(history_length=self.history_length, context_size=self.context_size, gru_backend=self.gru_backend)
         return data
 
     def make_actor(self, features_extractor: BaseFeaturesExtractor | None = None) -> ContextActor:
         kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)
-        return ContextActor(**kwargs, history_dim=self.history_dim, context_size=self.context_size).to(self.device)
+        return ContextActor(
+            **kwargs, history_dim=self.history_dim, context_size=self.context_size, gru_backend=self.gru_backend
+        ).to(self.device)
 
     def make_critic(self, features_extractor: BaseFeaturesExtractor | None = None) -> ContextCritic:
         kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)
-        return ContextCritic(**kwargs, history_dim=self.history_dim, context_size=self.context_size).to(self.device)
+        return ContextCritic(
+            **kwargs, history_dim=self.history_dim, context_size=self.context_size, gru_backend=self.gru_backend
+        ).to(self.device)
 
     def initial_history(self, observations: np.ndarray) -> np.ndarray:
         """The window at an episode's first step for each row of ``observations (n, d)``: ``(n, H, F)``."""
