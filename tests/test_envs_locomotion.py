@@ -428,6 +428,19 @@ def test_constructor_kwargs_survive_pickling() -> None:
     assert copy.task_distribution.tasks == env.task_distribution.tasks
 
 
+def test_bad_task_ranges_are_refused_by_the_families() -> None:
+    with pytest.raises(ValueError, match="velocity_range's high must be a finite number, got nan"):
+        HalfCheetahVel(velocity_range=(0.0, float("nan")))
+    with pytest.raises(ValueError, match="goal_radius must be a finite number > 0, got inf"):
+        AntGoal(goal_radius=float("inf"))
+    with pytest.raises(ValueError, match="log_scale_limit must be a finite number >= 0, got -1"):
+        HopperParams(log_scale_limit=-1.0)
+    env = WalkerParams()
+    nbody = env.unwrapped.model.nbody
+    with pytest.raises(ValueError, match=r"DynamicsTask.body_mass must hold finite positive numbers, got -1.0 at index 0"):
+        env.set_task(DynamicsTask(-np.ones(nbody), (), (), ()))  # a negative mass never reaches the simulator
+
+
 # --------------------------------------------------------------------------------------------------------------------
 # Missing optional dependencies
 # --------------------------------------------------------------------------------------------------------------------

@@ -56,6 +56,64 @@ def test_direction_must_be_signed_unit():
         DirectionTask(0)
 
 
+NAN, INF = float("nan"), float("inf")
+
+
+@pytest.mark.parametrize(
+    "make, message",
+    [
+        (lambda: GoalTask((NAN, 0.2)), r"GoalTask.goal must hold finite numbers, got nan at index 0 of 2"),
+        (lambda: GoalTask(np.array([0.1, -INF])), r"GoalTask.goal must hold finite numbers, got -inf at index 1 of 2"),
+        (lambda: GoalTask(()), r"GoalTask.goal must have at least one coordinate, got \(\)"),
+        (lambda: GoalTask(("north", 1.0)), r"GoalTask.goal must be a sequence of finite numbers, got \('north', 1.0\)"),
+        (lambda: VelocityTask(NAN), r"VelocityTask.velocity must be a finite number, got nan"),
+        (lambda: VelocityTask(INF), r"VelocityTask.velocity must be a finite number, got inf"),
+        (lambda: VelocityTask("fast"), r"VelocityTask.velocity must be a finite number, got 'fast'"),
+        (lambda: DirectionTask(True), r"DirectionTask.direction must be \+1 or -1, got True"),
+        (lambda: DirectionTask(NAN), r"DirectionTask.direction must be \+1 or -1, got nan"),
+        (
+            lambda: DynamicsTask((1.0, -0.5), (), (), ()),
+            r"DynamicsTask.body_mass must hold finite positive .* -0.5 at index 1",
+        ),
+        (lambda: DynamicsTask((), (0.0,), (), ()), r"DynamicsTask.body_inertia must hold finite positive .* 0.0 at index 0"),
+        (lambda: DynamicsTask((), (), (1.0, NAN), ()), r"DynamicsTask.geom_friction must hold finite positive .* nan at"),
+        (lambda: DynamicsTask((), (), (), (INF,)), r"DynamicsTask.dof_damping must hold finite positive .* inf at index 0"),
+    ],
+)
+def test_bad_task_values_are_refused_at_creation(make, message):
+    with pytest.raises(ValueError, match=message):
+        make()
+
+
+def test_task_values_are_normalised():
+    assert DirectionTask(np.int64(-1)) == DirectionTask(-1) and type(DirectionTask(np.int64(-1)).direction) is int
+    assert VelocityTask(np.float32(1.5)).velocity == 1.5 and type(VelocityTask(np.float32(1.5)).velocity) is float
+    assert DynamicsTask(np.ones((2, 3)), (), (), ()).body_mass == (1.0,) * 6
+
+
+def test_bad_sampler_ranges_are_refused():
+    from sb3_meta.envs.goal_reaching import BoxGoalSampler
+    from sb3_meta.envs.mujoco_base import DiscGoalSampler, DynamicsSampler, UniformVelocitySampler
+
+    with pytest.raises(ValueError, match="velocity_range's high must be a finite number, got inf"):
+        UniformVelocitySampler(0.0, INF)
+    with pytest.raises(ValueError, match="velocity_range's low must be a finite number, got nan"):
+        UniformVelocitySampler(NAN, 1.0)
+    with pytest.raises(ValueError, match="goal_radius must be a finite number > 0, got nan"):
+        DiscGoalSampler(NAN)
+    with pytest.raises(ValueError, match="goal_radius must be a finite number > 0, got -1"):
+        DiscGoalSampler(-1.0)
+    with pytest.raises(ValueError, match="the goal disc's center must hold finite numbers, got nan"):
+        DiscGoalSampler(1.0, center=(NAN, 0.0))
+    with pytest.raises(ValueError, match="log_scale_limit must be a finite number >= 0, got inf"):
+        DynamicsSampler({"body_mass": 2}, INF, ["body_mass"])
+    with pytest.raises(ValueError, match="the goal box's low corner must hold finite numbers, got nan at index 1"):
+        BoxGoalSampler((0.0, NAN), (1.0, 1.0))
+    with pytest.raises(ValueError, match="The goal box needs low <= high"):
+        BoxGoalSampler((0.0, 2.0), (1.0, 1.0))
+    assert all(np.isfinite(task.goal).all() for task in map(BoxGoalSampler((0, 0), (1, 2)), [np.random.default_rng(0)] * 3))
+
+
 def test_unknown_split():
     with pytest.raises(ValueError, match="accepted splits are 'train', 'test'"):
         check_split("validation")

@@ -12,11 +12,13 @@ import warnings
 from collections.abc import Iterable, Sequence
 from typing import Any
 
+import numpy as np
 import torch as th
 
 __all__ = [
     "check_count",
     "check_number",
+    "check_numbers",
     "check_range",
     "check_spaces_match",
     "check_step_sizes",
@@ -43,6 +45,23 @@ def check_number(name: str, value: Any, *, positive: bool = False, non_negative:
     if not math.isfinite(value) or (positive and value <= 0) or (non_negative and value < 0):
         raise ValueError(f"{name} must be a finite number{condition}, got {value!r}.")
     return value
+
+
+def check_numbers(name: str, values: Any, *, positive: bool = False) -> tuple[float, ...]:
+    """A sequence (or array) of finite real numbers (optionally all ``> 0``), flattened into a tuple of floats.
+
+    The error names the first bad entry and its index.
+    """
+    kind = "finite positive numbers" if positive else "finite numbers"
+    try:
+        array = np.asarray(values, dtype=np.float64).ravel()
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a sequence of {kind}, got {values!r}.") from None
+    bad = ~np.isfinite(array) | (array <= 0 if positive else False)
+    if bad.any():
+        index = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"{name} must hold {kind}, got {float(array[index])!r} at index {index} of {array.size}.")
+    return tuple(float(v) for v in array)
 
 
 def check_range(name: str, value: Any, low: float, high: float, *, low_open: bool = False, high_open: bool = False) -> float:

@@ -20,6 +20,8 @@ from typing import Any, Literal, Protocol, runtime_checkable
 
 import numpy as np
 
+from sb3_meta.common.checks import check_number, check_numbers
+
 __all__ = [
     "SPLITS",
     "ContinuousTaskDistribution",
@@ -67,18 +69,17 @@ class Task:
     family: str = "task"
 
 
-def _floats(values: Sequence[float] | np.ndarray) -> tuple[float, ...]:
-    return tuple(float(v) for v in np.asarray(values, dtype=np.float64).ravel())
-
-
 @dataclass(frozen=True)
 class GoalTask(Task):
-    """A goal position (2D navigation, AntGoal, reaching families)."""
+    """A goal position (2D navigation, AntGoal, reaching families): one or more finite coordinates."""
 
     goal: tuple[float, ...]
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "goal", _floats(self.goal))
+        goal = check_numbers("GoalTask.goal", self.goal)
+        if not goal:
+            raise ValueError(f"GoalTask.goal must have at least one coordinate, got {self.goal!r}.")
+        object.__setattr__(self, "goal", goal)
 
     def __repr__(self) -> str:
         return f"GoalTask(goal=({', '.join(f'{g:.3f}' for g in self.goal)}))"
@@ -91,18 +92,19 @@ class DirectionTask(Task):
     direction: int
 
     def __post_init__(self) -> None:
-        if self.direction not in (-1, 1):
+        if isinstance(self.direction, bool) or self.direction not in (-1, 1):
             raise ValueError(f"DirectionTask.direction must be +1 or -1, got {self.direction!r}.")
+        object.__setattr__(self, "direction", int(self.direction))
 
 
 @dataclass(frozen=True)
 class VelocityTask(Task):
-    """A target forward velocity."""
+    """A target forward velocity (a finite number; negative runs backward)."""
 
     velocity: float
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "velocity", float(self.velocity))
+        object.__setattr__(self, "velocity", check_number("VelocityTask.velocity", self.velocity))
 
     def __repr__(self) -> str:
         return f"VelocityTask(velocity={self.velocity:.3f})"
@@ -114,7 +116,9 @@ class DynamicsTask(Task):
 
     Each field holds one multiplier per element of the MuJoCo model array it scales
     (``body_mass``: per body; ``body_inertia``: per body and axis; ``geom_friction``: per geom
-    and coefficient; ``dof_damping``: per dof), as in the rand-param envs of PEARL/MQL.
+    and coefficient; ``dof_damping``: per dof), as in the rand-param envs of PEARL/MQL. Multipliers
+    are finite and positive (the family draws ``base ** U[-limit, limit]``); an empty field keeps the
+    model's values.
     """
 
     body_mass: tuple[float, ...]
@@ -124,7 +128,7 @@ class DynamicsTask(Task):
 
     def __post_init__(self) -> None:
         for name in ("body_mass", "body_inertia", "geom_friction", "dof_damping"):
-            object.__setattr__(self, name, _floats(getattr(self, name)))
+            object.__setattr__(self, name, check_numbers(f"DynamicsTask.{name}", getattr(self, name), positive=True))
 
     def __repr__(self) -> str:
         def summary(values: tuple[float, ...]) -> str:

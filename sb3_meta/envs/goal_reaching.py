@@ -27,6 +27,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from sb3_meta.common.checks import check_numbers
 from sb3_meta.common.tasks import ContinuousTaskDistribution, FiniteTaskDistribution, GoalTask, TaskDistribution
 from sb3_meta.envs.mujoco_base import (
     MUJOCO_INSTALL_HINT,
@@ -395,8 +396,10 @@ class BoxGoalSampler:
     """Draws a :class:`GoalTask` uniformly in the box ``[low, high]``."""
 
     def __init__(self, low: Sequence[float] | np.ndarray, high: Sequence[float] | np.ndarray) -> None:
-        self.low = np.asarray(low, dtype=np.float64)
-        self.high = np.asarray(high, dtype=np.float64)
+        self.low = np.asarray(check_numbers("the goal box's low corner", low), dtype=np.float64)
+        self.high = np.asarray(check_numbers("the goal box's high corner", high), dtype=np.float64)
+        if self.low.shape != self.high.shape or not (self.low <= self.high).all():
+            raise ValueError(f"The goal box needs low <= high, coordinate by coordinate; got low {low!r}, high {high!r}.")
 
     def __call__(self, rng: np.random.Generator) -> GoalTask:
         return GoalTask(tuple(rng.uniform(self.low, self.high)))

@@ -19,6 +19,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.utils import EzPickle
 
+from sb3_meta.common.checks import check_number, check_numbers
 from sb3_meta.common.tasks import (
     ContinuousTaskDistribution,
     DirectionTask,
@@ -71,9 +72,10 @@ class UniformVelocitySampler:
     """Draws a :class:`VelocityTask` with velocity uniform in ``[low, high]``."""
 
     def __init__(self, low: float, high: float) -> None:
+        low, high = check_number("velocity_range's low", low), check_number("velocity_range's high", high)
         if not low <= high:
             raise ValueError(f"The velocity range must satisfy low <= high, got ({low}, {high}).")
-        self.low, self.high = float(low), float(high)
+        self.low, self.high = low, high
 
     def __call__(self, rng: np.random.Generator) -> VelocityTask:
         return VelocityTask(rng.uniform(self.low, self.high))
@@ -83,10 +85,8 @@ class DiscGoalSampler:
     """Draws a :class:`GoalTask` uniformly in a disc: ``r = radius * sqrt(U[0, 1))``, angle ``U[0, 2π)`` (PEARL)."""
 
     def __init__(self, radius: float, center: Sequence[float] = (0.0, 0.0)) -> None:
-        if radius <= 0:
-            raise ValueError(f"The goal radius must be positive, got {radius}.")
-        self.radius = float(radius)
-        self.center = np.asarray(center, dtype=np.float64)
+        self.radius = check_number("goal_radius", radius, positive=True)
+        self.center = np.asarray(check_numbers("the goal disc's center", center), dtype=np.float64)
 
     def __call__(self, rng: np.random.Generator) -> GoalTask:
         angle = rng.uniform(0.0, 2.0 * np.pi)
@@ -104,7 +104,7 @@ class DynamicsSampler:
 
     def __init__(self, sizes: dict[str, int], log_scale_limit: float, rand_params: Sequence[str]) -> None:
         self.sizes = dict(sizes)
-        self.log_scale_limit = float(log_scale_limit)
+        self.log_scale_limit = check_number("log_scale_limit", log_scale_limit, non_negative=True)
         self.rand_params = tuple(rand_params)
 
     def __call__(self, rng: np.random.Generator) -> DynamicsTask:
