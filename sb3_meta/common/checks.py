@@ -17,12 +17,14 @@ import torch as th
 
 __all__ = [
     "check_count",
+    "check_finite_observation",
     "check_number",
     "check_numbers",
     "check_range",
     "check_spaces_match",
     "check_step_sizes",
     "finite_update",
+    "non_finite_rows",
 ]
 
 
@@ -87,6 +89,42 @@ def check_step_sizes(name: str, value: Any) -> tuple[float, ...]:
             f"{name} must be a positive number or a non-empty sequence of them (one per inner step), got {value!r}."
         )
     return tuple(check_number(f"{name}[{i}]" if len(values) > 1 else name, v, positive=True) for i, v in enumerate(values))
+
+
+def non_finite_rows(values: Any) -> np.ndarray:
+    """The indices of the rows (entries along the first axis) of ``values`` that hold a NaN or an inf.
+
+    Empty when every value is finite, which costs one sum (a few microseconds for a batch of observations):
+    only a sum that is not finite leads to the exact, row by row check. Non-float arrays have no such rows.
+    """
+    array = np.asarray(values)
+    if array.dtype.kind not in "fc" or array.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    with np.errstate(over="ignore", invalid="ignore"):
+        if np.isfinite(array.sum()):
+            return np.zeros(0, dtype=np.int64)
+    rows = array.reshape(len(array), -1) if array.ndim else array.reshape(1, 1)
+    return np.flatnonzero(~np.isfinite(rows).all(axis=1))
+
+
+def check_finite_observation(observation: Any, where: str) -> None:
+    """Raise a ``ValueError`` if ``observation`` (an array or a dict of arrays) holds a NaN or an inf.
+
+    A policy's action for such an observation means nothing (NaN, or a silently saturated network), so
+    ``predict`` refuses it as the collector refuses it from an env. The message names ``where`` (e.g.
+    ``"MetaTRPO.predict"``), the entry and its value.
+    """
+    items = observation.items() if isinstance(observation, dict) else [(None, observation)]
+    for key, values in items:
+        array = np.asarray(values)
+        if not non_finite_rows(array).size:
+            continue
+        index = tuple(int(i) for i in np.unravel_index(int(np.flatnonzero(~np.isfinite(array))[0]), array.shape))
+        name = "observation" if key is None else f"observation[{key!r}]"
+        raise ValueError(
+            f"{where} got a non-finite {name}: {float(array[index])!r} at index {index}. A policy cannot act on NaN or inf; "
+            "check the environment or the observation normalization."
+        )
 
 
 def finite_update(loss: th.Tensor, parameters: Iterable[th.Tensor], update: str) -> bool:

@@ -28,7 +28,14 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_meta.common.buffers import Episode, EpisodeBatch, collect_episodes
-from sb3_meta.common.checks import check_count, check_number, check_range, check_spaces_match, check_step_sizes
+from sb3_meta.common.checks import (
+    check_count,
+    check_finite_observation,
+    check_number,
+    check_range,
+    check_spaces_match,
+    check_step_sizes,
+)
 from sb3_meta.common.collection import PolicyActors
 from sb3_meta.common.maml.functional import (
     InnerStepSizes,
@@ -226,6 +233,17 @@ class MetaOnPolicyAlgorithm(InnerLoopMixin, AtomicSaveLoadMixin, BaseAlgorithm):
         if self.learn_inner_lr:
             params.append(self.inner_step_sizes.log_lrs)
         return params
+
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """SB3's ``predict`` with the meta-parameters; a NaN or inf in ``observation`` is a ``ValueError``."""
+        check_finite_observation(observation, f"{type(self).__name__}.predict")
+        return super().predict(observation, state, episode_start, deterministic)
 
     # Collection
     def _clip_actions(self, actions: np.ndarray) -> np.ndarray:

@@ -12,6 +12,7 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.policies import ActorCriticPolicy
 
+from sb3_meta.common.checks import check_finite_observation
 from sb3_meta.common.maml.functional import PolicyFunctional, stack_parameters
 
 if TYPE_CHECKING:
@@ -50,7 +51,8 @@ class AdaptedPolicy:
         episode_start: np.ndarray | None = None,
         deterministic: bool = False,
     ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
-        """Like SB3's ``predict``: an action (batch of actions) for ``observation``."""
+        """Like SB3's ``predict``: an action (batch of actions) for ``observation`` (NaN or inf: ``ValueError``)."""
+        check_finite_observation(observation, "AdaptedPolicy.predict")
         policy = self.model.policy
         obs_tensor, vectorized = policy.obs_to_tensor(observation)
         functional = self.model.functional

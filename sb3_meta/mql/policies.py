@@ -14,6 +14,7 @@ from stable_baselines3.common.type_aliases import Schedule
 from stable_baselines3.td3.policies import Actor, TD3Policy
 from torch import nn
 
+from sb3_meta.common.checks import check_finite_observation
 from sb3_meta.mql.buffers import history_dim
 from sb3_meta.mql.native_gru import gru_final_hidden, resolve_gru_backend
 
@@ -306,8 +307,12 @@ class MQLPolicy(TD3Policy):
     ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
         """Like SB3's ``predict``; ``state`` is the history window ``(n, H, F)`` (or ``(H, F)`` for one observation).
 
-        The window is returned unchanged (it needs the reward to advance: see ``MQL.update_history``).
+        The window is returned unchanged (it needs the reward to advance: see ``MQL.update_history``). A NaN or inf
+        in ``observation`` or in the window is a ``ValueError``.
         """
+        check_finite_observation(observation, "MQL's predict")
+        if state is not None:
+            check_finite_observation(state[0] if isinstance(state, tuple) else state, "MQL's predict (the history window)")
         if state is None or not self.uses_context:
             return super().predict(observation, None, episode_start, deterministic)
         history = np.asarray(state[0] if isinstance(state, tuple) else state, dtype=np.float32)

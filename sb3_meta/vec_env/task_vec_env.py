@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import math
 from collections import deque
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -13,7 +12,7 @@ import numpy as np
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecMonitor, unwrap_vec_wrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
-from sb3_meta.common.checks import check_count
+from sb3_meta.common.checks import check_count, non_finite_rows
 from sb3_meta.common.tasks import check_split
 
 __all__ = ["EpisodeRecord", "TaskVecEnv", "check_meta_vec_env", "get_task_vec_env"]
@@ -225,19 +224,13 @@ class TaskVecEnv(VecMonitor):
     ) -> None:
         """Raise a ``ValueError`` naming the first sub-env whose observation or reward is not finite."""
         arrays = [np.asarray(a) for a in (observations.values() if isinstance(observations, dict) else [observations])]
-        arrays = [a for a in arrays if a.dtype.kind == "f"]
-        # Fast path, a few microseconds a step: a sum is finite when every term is (a finite overflow to inf only
-        # sends us to the exact check below, which then finds nothing).
-        total = sum(float(a.sum()) for a in arrays) + (0.0 if rewards is None else float(np.sum(rewards)))
-        if math.isfinite(total):
-            return
         checks = [("observation", a.reshape(self.num_envs, -1)) for a in arrays]
         if rewards is not None:
             checks.append(("reward", np.asarray(rewards, dtype=np.float64).reshape(self.num_envs, -1)))
         for what, values in checks:
-            finite = np.isfinite(values).all(axis=1)
-            if not finite.all():
-                i = int(np.flatnonzero(~finite)[0])
+            bad = non_finite_rows(values)  # one sum per array when all are finite
+            if bad.size:
+                i = int(bad[0])
                 # VecMonitor has counted the step already (and zeroed the counter of an episode that just ended)
                 length = int(self.episode_lengths[i]) or int(infos[i].get("episode", {}).get("l", 0)) if infos else 0
                 step = "at reset" if where == "reset" else f"at step {length} of its episode"
