@@ -140,3 +140,25 @@ def test_unhashable_tasks_get_a_clear_error():
     env = sb3_meta.Navigation2DEnv(n_envs=2, seed=0)
     with pytest.raises(TypeError, match=r"cannot be hashed.*frozen dataclass"):
         env.set_tasks({"goal": (0.1, 0.2)})
+
+
+def test_adapt_steps_take_any_integer_sequence():
+    from sb3_meta import MetaEvalCallback
+
+    model = make_model()
+    kwargs = {"n_tasks": 1, "episodes_per_task": 1, "seed": 0}
+    for steps in (np.array([0, 1]), np.array([1, 0, 1], dtype=np.int32), [np.int64(0), np.int64(1)], range(2)):
+        result = evaluate_adaptation(model, adapt_steps=steps, **kwargs)
+        assert result.adapt_steps == (0, 1) and all(type(k) is int for k in result.adapt_steps)
+        assert set(result.returns) == {0, 1}
+    assert MetaEvalCallback(adapt_steps=np.array([0, 1])).adapt_steps == (0, 1)
+    for bad, message in [
+        (np.array([0.0, 1.0]), r"adapt_steps must be a non-negative integer, got 0.0 \(float\)"),
+        (np.array([0, -1]), "adapt_steps must be a non-negative integer, got -1"),
+        (np.array([], dtype=int), "adapt_steps must be a non-empty sequence"),
+        (np.array([[0, 1]]), "adapt_steps must be a non-empty sequence"),
+        (np.int64(1), "adapt_steps must be a non-empty sequence"),
+        ("01", "adapt_steps must be a non-empty sequence"),
+    ]:
+        with pytest.raises(ValueError, match=message):
+            evaluate_adaptation(model, adapt_steps=bad, **kwargs)

@@ -145,7 +145,8 @@ def evaluate_adaptation(
         ``MetaEnv`` or an env id, as ``learn()`` accepts
     :param split: the split to draw tasks from (``"test"`` for held-out tasks)
     :param n_tasks: how many tasks
-    :param adapt_steps: the numbers of inner steps to report (0 = before adaptation)
+    :param adapt_steps: the numbers of inner steps to report (0 = before adaptation): a sequence of non-negative
+        integers (a list, tuple, range or integer numpy array; duplicates count once)
     :param episodes_per_task: episodes per task before each step (default: the model's ``episodes_per_task``)
     :param seed: seeds the task draw (the same seed gives the same tasks)
     :param tasks: evaluate these tasks instead of sampling
@@ -163,9 +164,7 @@ def evaluate_adaptation(
     ``EvalCallback``.
     """
     env = model.env if env is None else as_task_vec_env(env, None, None)  # any VecEnv of MetaEnvs, as learn() takes
-    if not isinstance(adapt_steps, Sequence) or isinstance(adapt_steps, str) or not adapt_steps:
-        raise ValueError(f"adapt_steps must be a non-empty sequence of non-negative integers, got {adapt_steps!r}.")
-    steps = tuple(sorted({check_count("adapt_steps", k, minimum=0) for k in adapt_steps}))
+    steps = _check_adapt_steps(adapt_steps)
     if episodes_per_task is not None:
         episodes_per_task = check_count("episodes_per_task", episodes_per_task)
     if batch_timesteps is not None:
@@ -200,6 +199,14 @@ def evaluate_adaptation(
         step_sizes=step_sizes,
         lengths={k: (batches[k].mask.sum((1, 2)) / batches[k].episodes_per_task()).cpu().numpy() for k in steps},
     )
+
+
+def _check_adapt_steps(adapt_steps: Any) -> tuple[int, ...]:
+    """``adapt_steps`` as a sorted tuple of distinct non-negative ints (numpy integers and integer arrays included)."""
+    values = adapt_steps.tolist() if isinstance(adapt_steps, np.ndarray) and adapt_steps.ndim == 1 else adapt_steps
+    if not isinstance(values, Sequence) or isinstance(values, (str, bytes)) or len(values) == 0:
+        raise ValueError(f"adapt_steps must be a non-empty sequence of non-negative integers, got {adapt_steps!r}.")
+    return tuple(sorted({check_count("adapt_steps", k, minimum=0) for k in values}))
 
 
 def save_evaluations(path: str, evaluations: Sequence[tuple[int, AdaptationResult]]) -> None:
