@@ -141,3 +141,57 @@ def test_make_meta_vec_env_wraps_each_sub_env_with_wrapper_class():
     assert env.env_is_wrapped(Tagged) == [True, True, True]
     assert env.get_attr("max_episode_steps") == [7, 7, 7]  # the horizon still reaches the self-truncating env
     env.set_tasks(env.sample_tasks(3))  # the MetaEnv methods are reachable through the wrapper
+
+
+def _gone(pid: int, timeout: float = 5.0) -> bool:
+    """Whether process ``pid`` has ended and been reaped (within ``timeout`` seconds)."""
+    import os
+    import time
+
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return True
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.05)
+
+
+# each case starts worker processes that import sb3_meta (seconds on a busy machine): one case in the default run
+@pytest.mark.parametrize(
+    "failure", ["step", pytest.param("env_method", marks=pytest.mark.slow), pytest.param("killed", marks=pytest.mark.slow)]
+)
+def test_a_failing_subproc_sub_env_is_named_and_no_worker_is_left(failure):
+    import os
+    import signal
+
+    from sb3_meta.vec_env import GuardedSubprocVecEnv
+
+    env = sb3_meta.Navigation2DEnv(n_envs=2, seed=0, vec_env_cls=SubprocVecEnv)
+    venv = env.venv
+    assert isinstance(venv, GuardedSubprocVecEnv)
+    pids = [process.pid for process in venv.processes]
+    task = env.get_tasks()[1]
+    try:
+        with pytest.raises(RuntimeError) as caught:
+            if failure == "step":  # sub-env 1 raises in step (its goal is no longer an array)
+                venv.env_method("set_wrapper_attr", "_goal", "broken", indices=1)
+                env.step(np.zeros((2, 2), dtype=np.float32))
+            elif failure == "env_method":  # sub-env 1 refuses a 3D goal, in its own process
+                env.venv.env_method("set_task", GoalTask((0.1, 0.2, 0.3)), indices=1)
+            else:
+                os.kill(pids[1], signal.SIGKILL)
+                env.step(np.zeros((2, 2), dtype=np.float32))
+        message = str(caught.value)
+        assert f"sub-env 1 on task {task!r} stopped its worker process during" in message
+        assert ("'step'" if failure != "env_method" else "'env_method'") in message
+        assert "exit code -9" in message if failure == "killed" else "exit code 1" in message
+        assert isinstance(caught.value.__cause__, (EOFError, ConnectionError, OSError))
+        assert all(_gone(pid) for pid in pids)  # the failed worker and the healthy ones: none left
+        env.close()  # closing the failed env afterwards is a no-op, not a hang
+    finally:
+        for pid in pids:
+            if not _gone(pid, timeout=0):
+                os.kill(pid, signal.SIGKILL)

@@ -2,10 +2,12 @@
 
 from sb3_meta.vec_env.make import as_task_vec_env, make_meta_vec_env, native_vec_env
 from sb3_meta.vec_env.ray_vec_env import RayVecEnv
+from sb3_meta.vec_env.subproc_vec_env import GuardedSubprocVecEnv
 from sb3_meta.vec_env.task_vec_env import EpisodeRecord, TaskVecEnv, check_meta_vec_env, get_task_vec_env
 
 __all__ = [
     "EpisodeRecord",
+    "GuardedSubprocVecEnv",
     "RayVecEnv",
     "TaskVecEnv",
     "as_task_vec_env",

@@ -22,10 +22,18 @@ from typing import Any, cast
 
 import gymnasium as gym
 from gymnasium.envs.registration import EnvSpec, load_env_creator
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper, VecNormalize, unwrap_vec_wrapper
+from stable_baselines3.common.vec_env import (
+    DummyVecEnv,
+    SubprocVecEnv,
+    VecEnv,
+    VecEnvWrapper,
+    VecNormalize,
+    unwrap_vec_wrapper,
+)
 
 from sb3_meta.common.checks import check_count
 from sb3_meta.common.tasks import is_meta_env
+from sb3_meta.vec_env.subproc_vec_env import GuardedSubprocVecEnv
 from sb3_meta.vec_env.task_vec_env import TaskVecEnv, check_meta_vec_env
 
 __all__ = ["as_task_vec_env", "make_meta_vec_env", "native_vec_env"]
@@ -96,7 +104,9 @@ def make_meta_vec_env(
     :param seed: seeds the task sampler and the sub-envs' resets (and the task set of a family whose
         constructor's ``seed`` draws it, such as MetaWorld's goals, unless ``env_kwargs`` has its own ``seed``)
     :param vec_env_cls: ``DummyVecEnv``, ``SubprocVecEnv``...; ``None`` picks the family's native VecEnv
-        if it declares one (:func:`native_vec_env`; Navigation2D does), else ``DummyVecEnv``
+        if it declares one (:func:`native_vec_env`; Navigation2D does), else ``DummyVecEnv``. SB3's
+        ``SubprocVecEnv`` is built as its subclass :class:`~sb3_meta.vec_env.GuardedSubprocVecEnv`, whose errors
+        name the failing sub-env and leave no worker process behind
     :param env_kwargs: keyword arguments of the env's constructor
     :param vec_env_kwargs: keyword arguments of ``vec_env_cls``
     :param monitor_filename: a ``VecMonitor`` CSV log, ``None`` for none
@@ -119,6 +129,8 @@ def make_meta_vec_env(
         venv = native(n_envs=n_envs, **env_kwargs)
     else:
         vec_env_cls = vec_env_cls or DummyVecEnv
+        if vec_env_cls is SubprocVecEnv:
+            vec_env_cls = GuardedSubprocVecEnv
         factories = [_EnvFactory(spec, env_kwargs, wrapper_class) for _ in range(n_envs)]
         venv = vec_env_cls(factories, **(vec_env_kwargs or {}))  # type: ignore[call-arg, arg-type]
     if seed is not None:
