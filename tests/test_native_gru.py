@@ -167,3 +167,11 @@ def test_a_library_without_the_kernel_symbols_is_refused(built_library, fresh_lo
     subprocess.run([compiler, "-shared", "-fPIC", "-o", str(target), str(source)], check=True, capture_output=True)
     target.chmod(0o700)
     refused("gru_backward")
+
+
+@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() != 0, reason="giving a file away needs root")
+def test_a_library_of_another_user_is_refused(built_library, fresh_loader):
+    target = fresh_loader / built_library.name
+    shutil.copy2(built_library, target)
+    os.chown(target, 12345, -1)
+    refused("belongs to user id 12345")
