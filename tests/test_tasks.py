@@ -85,6 +85,20 @@ def test_bad_task_values_are_refused_at_creation(make, message):
         make()
 
 
+def test_metaworld_task_labels_are_checked():
+    from sb3_meta.envs.metaworld_tasks import MetaWorldTask
+
+    assert MetaWorldTask("push-v3", b"", "test", np.int64(3)).index == 3
+    for kwargs, message in [
+        ({"env_name": ""}, "MetaWorldTask.env_name must name a MetaWorld task class"),
+        ({"split": "val"}, "MetaWorldTask.split must be 'train', 'test' or '' .*, got 'val'"),
+        ({"index": -2}, r"MetaWorldTask.index must be an integer >= 0, or -1 \(unknown\), got -2"),
+        ({"index": 1.5}, "MetaWorldTask.index must be an integer .* got 1.5"),
+    ]:
+        with pytest.raises(ValueError, match=message):
+            MetaWorldTask(**{"env_name": "push-v3", "data": b"", **kwargs})
+
+
 def test_task_values_are_normalised():
     assert DirectionTask(np.int64(-1)) == DirectionTask(-1) and type(DirectionTask(np.int64(-1)).direction) is int
     assert VelocityTask(np.float32(1.5)).velocity == 1.5 and type(VelocityTask(np.float32(1.5)).velocity) is float

@@ -15,6 +15,7 @@ from __future__ import annotations
 import difflib
 import functools
 import importlib
+import numbers
 import pickle
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -23,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_meta.common.tasks import FiniteTaskDistribution, Task, check_split
+from sb3_meta.common.tasks import SPLITS, FiniteTaskDistribution, Task, check_split
 
 __all__ = [
     "BENCHMARK_NAMES",
@@ -101,6 +102,13 @@ class MetaWorldTask(Task):
             raise TypeError(f"MetaWorldTask.env_name must be a str, got {type(self.env_name).__name__}.")
         if not isinstance(self.data, bytes):
             raise TypeError(f"MetaWorldTask.data must be bytes (a metaworld.Task's data), got {type(self.data).__name__}.")
+        if not self.env_name:
+            raise ValueError("MetaWorldTask.env_name must name a MetaWorld task class (e.g. 'push-v3'), got ''.")
+        if self.split not in ("", *SPLITS):
+            raise ValueError(f"MetaWorldTask.split must be 'train', 'test' or '' (unknown), got {self.split!r}.")
+        if isinstance(self.index, bool) or not isinstance(self.index, numbers.Integral) or self.index < -1:
+            raise ValueError(f"MetaWorldTask.index must be an integer >= 0, or -1 (unknown), got {self.index!r}.")
+        object.__setattr__(self, "index", int(self.index))
 
     def __repr__(self) -> str:
         where = " ".join(part for part in (self.split, f"#{self.index}" if self.index >= 0 else "") if part)
