@@ -12,15 +12,19 @@ import warnings
 from collections.abc import Iterable, Sequence
 from typing import Any
 
+import numpy as np
 import torch as th
 
 __all__ = [
     "check_count",
+    "check_finite_observation",
     "check_number",
+    "check_numbers",
     "check_range",
     "check_spaces_match",
     "check_step_sizes",
     "finite_update",
+    "non_finite_rows",
 ]
 
 
@@ -43,6 +47,23 @@ def check_number(name: str, value: Any, *, positive: bool = False, non_negative:
     if not math.isfinite(value) or (positive and value <= 0) or (non_negative and value < 0):
         raise ValueError(f"{name} must be a finite number{condition}, got {value!r}.")
     return value
+
+
+def check_numbers(name: str, values: Any, *, positive: bool = False) -> tuple[float, ...]:
+    """A sequence (or array) of finite real numbers (optionally all ``> 0``), flattened into a tuple of floats.
+
+    The error names the first bad entry and its index.
+    """
+    kind = "finite positive numbers" if positive else "finite numbers"
+    try:
+        array = np.asarray(values, dtype=np.float64).ravel()
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a sequence of {kind}, got {values!r}.") from None
+    bad = ~np.isfinite(array) | (array <= 0 if positive else False)
+    if bad.any():
+        index = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"{name} must hold {kind}, got {float(array[index])!r} at index {index} of {array.size}.")
+    return tuple(float(v) for v in array)
 
 
 def check_range(name: str, value: Any, low: float, high: float, *, low_open: bool = False, high_open: bool = False) -> float:
@@ -68,6 +89,42 @@ def check_step_sizes(name: str, value: Any) -> tuple[float, ...]:
             f"{name} must be a positive number or a non-empty sequence of them (one per inner step), got {value!r}."
         )
     return tuple(check_number(f"{name}[{i}]" if len(values) > 1 else name, v, positive=True) for i, v in enumerate(values))
+
+
+def non_finite_rows(values: Any) -> np.ndarray:
+    """The indices of the rows (entries along the first axis) of ``values`` that hold a NaN or an inf.
+
+    Empty when every value is finite, which costs one sum (a few microseconds for a batch of observations):
+    only a sum that is not finite leads to the exact, row by row check. Non-float arrays have no such rows.
+    """
+    array = np.asarray(values)
+    if array.dtype.kind not in "fc" or array.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    with np.errstate(over="ignore", invalid="ignore"):
+        if np.isfinite(array.sum()):
+            return np.zeros(0, dtype=np.int64)
+    rows = array.reshape(len(array), -1) if array.ndim else array.reshape(1, 1)
+    return np.flatnonzero(~np.isfinite(rows).all(axis=1))
+
+
+def check_finite_observation(observation: Any, where: str) -> None:
+    """Raise a ``ValueError`` if ``observation`` (an array or a dict of arrays) holds a NaN or an inf.
+
+    A policy's action for such an observation means nothing (NaN, or a silently saturated network), so
+    ``predict`` refuses it as the collector refuses it from an env. The message names ``where`` (e.g.
+    ``"MetaTRPO.predict"``), the entry and its value.
+    """
+    items = observation.items() if isinstance(observation, dict) else [(None, observation)]
+    for key, values in items:
+        array = np.asarray(values)
+        if not non_finite_rows(array).size:
+            continue
+        index = tuple(int(i) for i in np.unravel_index(int(np.flatnonzero(~np.isfinite(array))[0]), array.shape))
+        name = "observation" if key is None else f"observation[{key!r}]"
+        raise ValueError(
+            f"{where} got a non-finite {name}: {float(array[index])!r} at index {index}. A policy cannot act on NaN or inf; "
+            "check the environment or the observation normalization."
+        )
 
 
 def finite_update(loss: th.Tensor, parameters: Iterable[th.Tensor], update: str) -> bool:
