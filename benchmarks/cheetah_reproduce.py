@@ -75,20 +75,28 @@ ENVS = {
         "make": sb3_meta.HalfCheetahDirEnv,
         "test_tasks": 2,
         "repeats": 20,  # 40 adaptations, as in a training batch (one per direction, until 2026-12-16, was too noisy)
-        "paper": {"meta_trpo": (293.0, "MAML paper, Table 5"), "anil_trpo": (363.0, "ANIL paper")},
+        # the published numbers are on other envs: MAML's 293 on rllab's cheetah (cheetah_dir_rllab), the ANIL paper's
+        # 170 (MAML) / 363 (ANIL) on pytorch-maml-rl's 20-D cheetah (observe_torso_com=True); none on this one
+        "paper": {
+            "meta_trpo": (float("nan"), "none on gymnasium's 17-D cheetah; MAML's 293: rllab's, ANIL paper's 170: 20-D"),
+            "anil_trpo": (float("nan"), "none on gymnasium's 17-D cheetah; ANIL paper's 363: pytorch-maml-rl's 20-D"),
+        },
         "target": 170.0,
     },
     "cheetah_vel": {  # MAML's range, which the ANIL paper's numbers use
         "make": functools.partial(sb3_meta.HalfCheetahVelEnv, velocity_range=(0.0, 2.0)),
         "test_tasks": 40,
-        "paper": {"meta_trpo": (-139.0, "ANIL paper (MAML)"), "anil_trpo": (-121.0, "ANIL paper (ANIL)")},
+        "paper": {
+            "meta_trpo": (float("nan"), "none on gymnasium's 17-D cheetah; ANIL paper's -139: pytorch-maml-rl's 20-D"),
+            "anil_trpo": (float("nan"), "none on gymnasium's 17-D cheetah; ANIL paper's -121: pytorch-maml-rl's 20-D"),
+        },
         "target": {"meta_trpo": -139.0, "anil_trpo": -121.0},  # the issue's: the ANIL paper's number of each
     },
     "cheetah_dir_rllab": {  # MAML's released env (rllab): 1 physics step per action, torso COM velocity, 20-D obs
         "make": functools.partial(sb3_meta.HalfCheetahDirEnv, dynamics="rllab"),
         "test_tasks": 2,
         "repeats": 20,
-        "paper": {"meta_trpo": (293.0, "MAML paper, rllab HalfCheetah")},
+        "paper": {"meta_trpo": (293.0, "MAML paper, on this env: rllab HalfCheetah")},
         "target": 293.0,
     },
     "cheetah_vel_0_3": {  # ProMP's and PEARL's range (the env's default): no MAML / ANIL number to compare with
@@ -414,7 +422,13 @@ def report(args: argparse.Namespace) -> None:
         "Commands: `python benchmarks/cheetah_reproduce.py train --env <env> --algo <algo> --seed <k> --iterations 63` "
         "(one torch thread, two runs at a time on the 2-vCPU machine), then `... evaluate` and `... report`. "
         "`cheetah_vel` draws target velocities from U[0, 2] (MAML's range, the ANIL paper's numbers), "
-        "`cheetah_vel_0_3` from U[0, 3] (ProMP's and PEARL's).",
+        "`cheetah_vel_0_3` from U[0, 3] (ProMP's and PEARL's). `cheetah_dir` and `cheetah_vel` run gymnasium's v5 "
+        "HalfCheetah (5 physics steps per action, 17-D observation); `cheetah_dir_rllab` runs MAML's released env "
+        "(`dynamics=\"rllab\"`: 1 physics step per action, the torso's centre-of-mass velocity, 20-D). The published "
+        "numbers are compared only on their own env: MAML's 293 on rllab's (`cheetah_dir_rllab`); the ANIL paper's "
+        "(170 / 363 / -139 / -121) come from pytorch-maml-rl's cheetah, gymnasium's dynamics with the torso's position "
+        "in a 20-D observation (`observe_torso_com=True`), on which no run has been made. The targets (≥ 170 on "
+        "HalfCheetahDir, ≥ -139 / -121 on HalfCheetahVel) are that paper's numbers used as goals, not comparisons.",
     ]  # fmt: skip
     header = [
         "| env | algorithm | seed | iterations | env steps | wall | after 0 steps | after 1 step | after 2 steps "

@@ -81,7 +81,7 @@ def run(args: argparse.Namespace) -> None:
     envs = make_metaworld_test_envs("ML1", args.task, meta_batch_size=20, total_tasks_per_cls=40, seed=args.seed)
     expert_class = "Sawyer" + "".join(part.capitalize() for part in args.task.removesuffix("-v3").split("-")) + "V3Policy"
     agent = FixedAgent(getattr(policies, expert_class)(), args.expert_envs, envs.num_envs, envs.single_action_space.shape[0])
-    mean_success, mean_return, _ = metalearning_evaluation(
+    mean_success, _, _ = metalearning_evaluation(
         agent, envs, num_evals=args.num_evals, adaptation_steps=1, adaptation_episodes=1, evaluation_episodes=3
     )
     envs.call("toggle_sample_tasks_on_reset", False)
@@ -94,8 +94,8 @@ def run(args: argparse.Namespace) -> None:
         "metaworld_mean_success_rate": mean_success,
         "every_episode_success_rate": float(np.mean(everyone)),
         "every_episode_success": everyone,
-        "settings": "metalearning_evaluation(num_evals=%d, adaptation_steps=1, adaptation_episodes=1, "
-        "evaluation_episodes=3); ML1 test env, 20 sub-envs over 40 goals, seed %d" % (args.num_evals, args.seed),
+        "settings": f"metalearning_evaluation(num_evals={args.num_evals}, adaptation_steps=1, adaptation_episodes=1, "
+        f"evaluation_episodes=3); ML1 test env, 20 sub-envs over 40 goals, seed {args.seed}",
         "command": f"python benchmarks/metaworld_count_bias.py run --task {args.task} --expert-envs {args.expert_envs}",
         "date": datetime.date.today().isoformat(),
     }

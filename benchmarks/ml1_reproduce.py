@@ -76,7 +76,9 @@ READING: dict[str, str] = {
     ),
     "ml1_push": (
         "Reading: one seed of MAML, 36 meta-iterations (3.6M env steps, 57 min beside another run), 1.2% of the "
-        "thesis' 3,000 iterations in iterations and 0.15% in env steps. Push is learning but far from the thesis' "
+        "thesis' 3,000 iterations in iterations and 0.15% in env steps (the thesis ran an early MetaWorld, before v2, "
+        "with 9-D observations, through learn2learn's wrappers; v3's tasks and rewards differ, so its numbers are a "
+        "direction, not a comparison). Push is learning but far from the thesis' "
         "100%: on 20 held-out goals the success rate is 0.10 before and 0.16 after one step, and on the training batch "
         "the return after one step rose steadily (about 100 over iterations 1-6, 470 over 31-36) with the success "
         "rate at 0.10-0.12 at the end, so the budget, not a plateau, is what stops it here; at this machine's "
