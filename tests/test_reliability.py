@@ -17,7 +17,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import sb3_meta
 from sb3_meta import GoalTask, MetaPPO, MetaTRPO, evaluate_adaptation
-from sb3_meta.common.io import atomic_open, atomic_write_text
+from sb3_meta.common.io import atomic_open, atomic_write_bytes, atomic_write_text
 from sb3_meta.envs.navigation import Navigation2D
 from sb3_meta.mql import MQL
 from sb3_meta.vec_env import TaskVecEnv
@@ -54,6 +54,36 @@ def test_atomic_writes_get_the_permissions_open_would_give(tmp_path):
     plain.write_text("x")
     atomic_write_text(tmp_path / "atomic.txt", "x")  # not mkstemp's owner-only 0600
     assert stat.S_IMODE(os.stat(tmp_path / "atomic.txt").st_mode) == stat.S_IMODE(os.stat(plain).st_mode)
+
+
+def test_atomic_writes_follow_the_umask_of_the_moment_they_save(tmp_path):
+    import stat
+
+    previous = os.umask(0o077)  # after sb3_meta.common.io was imported
+    try:
+        atomic_write_text(tmp_path / "private.txt", "x")
+        os.umask(0o002)
+        MetaTRPO("MlpPolicy", navigation(), **MAML_KWARGS).save(tmp_path / "shared")
+    finally:
+        os.umask(previous)
+    assert stat.S_IMODE(os.stat(tmp_path / "private.txt").st_mode) == 0o600
+    assert stat.S_IMODE(os.stat(tmp_path / "shared.zip").st_mode) == 0o664
+
+
+def test_the_next_save_removes_what_killed_writers_left_of_its_target_only(tmp_path):
+    from sb3_meta.common.io import remove_stale_temporaries
+
+    target = tmp_path / "model.zip"
+    stale = [tmp_path / ".model.zip.k1lled_1.tmp", tmp_path / ".model.zip.abcdefgh.tmp"]  # no process holds them
+    others = [tmp_path / ".model.zip.bak.abcdefgh.tmp", tmp_path / ".other.zip.abcdefgh.tmp", tmp_path / ".model.zip.x.tmp"]
+    for path in stale + others:
+        path.write_bytes(b"partial")
+    with atomic_open(target) as file:  # a live writer's temporary is not stale, even to another writer
+        file.write(b"new")
+        (live,) = (p for p in tmp_path.iterdir() if p.name.startswith(".model.zip.") and p not in stale + others)
+        assert remove_stale_temporaries(target) == [] and live.exists()
+    MetaTRPO("MlpPolicy", navigation(), **MAML_KWARGS).save(target)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["model.zip", *(p.name for p in others)])
 
 
 def test_no_temporary_files_after_saves(tmp_path):
@@ -129,6 +159,8 @@ def test_sigkill_during_save_leaves_a_loadable_file(kind, name, tmp_path):
     _load(kind, path)  # whole: the previous version
     leftovers = [p.name for p in tmp_path.iterdir() if p.name != name]
     assert all(p.endswith(".tmp") for p in leftovers)  # a killed writer may leave its own temporary, never a bad target
+    atomic_write_bytes(path, path.read_bytes())  # the next save of the target removes it
+    assert [p.name for p in tmp_path.iterdir()] == [name]
 
 
 def test_two_processes_saving_to_one_path(tmp_path):
