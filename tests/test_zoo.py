@@ -6,6 +6,7 @@ import importlib.resources
 import json
 import os
 import pathlib
+import pickle
 import subprocess
 import sys
 
@@ -242,6 +243,9 @@ def test_optimize_samples_our_hyperparameters(tmp_path, capsys):
         (["evaluate", "--algo", "meta_trpo", "--env", NAVIGATION, "-f", "no/such/logs"], "no run of meta_trpo"),
         (["plot", "no/such/logs"], "no/such/logs does not exist"),
         (["plot", "logs", "--smooth", "1.5"], "--smooth must be in [0, 1)"),
+        (["train", "--algo", "meta_trpo", "--env", NAVIGATION, "-params", "inner_lr:abc"], "'abc' is not a Python value"),
+        (["train", "--algo", "meta_trpo", "--env", NAVIGATION, "--env-kwargs", "reward:"], "--env-kwargs 'reward:'"),
+        (["train", "--algo", "meta_trpo", "--env", NAVIGATION, "--gym-packages", "nosuchmod"], "cannot import 'nosuchmod'"),
     ],
 )
 def test_bad_input_gets_one_line_and_exit_status_2(command, message, capsys):
@@ -443,3 +447,98 @@ def test_record_video_of_a_run_and_enjoy_without_a_display(tmp_path, capsys):
     matplotlib.use("Agg")
     assert main(["enjoy", str(run)]) == 2
     assert "enjoy needs a display" in single_error_line(capsys)
+
+
+# --------------------------------------------------------------------------------------------------------------------
+# What is safe to open: run files are plain YAML, read safely; plot never unpickles; load errors are one line
+# --------------------------------------------------------------------------------------------------------------------
+class _Payload:
+    """Pickles to a call of os.system that writes a marker file when unpickled."""
+
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        return os.system, (f"touch {self.marker}",)
+
+
+def _run_folder(root, args_yml=None, config_yml="n_envs: 4\n"):
+    run = root / "meta_trpo" / "sb3_meta-Navigation2D-v0_1"
+    (run / "sb3_meta-Navigation2D-v0").mkdir(parents=True)
+    args_yml = args_yml or f"algo: meta_trpo\nenv: {NAVIGATION}\nseed: 0\n"
+    (run / "sb3_meta-Navigation2D-v0" / "args.yml").write_text(args_yml)
+    (run / "sb3_meta-Navigation2D-v0" / "config.yml").write_text(config_yml)
+    (run / "progress.csv").write_text("time/total_timesteps,meta/post_adaptation_return\n400,-30.0\n800,-20.0\n")
+    return run
+
+
+@pytest.mark.parametrize("payload_in", ["args.yml", "config.yml"])
+def test_plot_and_evaluate_run_no_code_from_a_run_files_yaml(payload_in, tmp_path, capsys):
+    marker = tmp_path / "marker"
+    payload = f"!!python/object/apply:os.system ['touch {marker}']"
+    if payload_in == "args.yml":
+        run = _run_folder(tmp_path, args_yml=f"algo: meta_trpo\nenv: {NAVIGATION}\nseed: {payload}\n")
+    else:
+        run = _run_folder(tmp_path, config_yml=f"n_envs: {payload}\n")
+    assert yaml.load((run / "sb3_meta-Navigation2D-v0" / payload_in).read_text(), Loader=yaml.UnsafeLoader) == {
+        **({"algo": "meta_trpo", "env": NAVIGATION} if payload_in == "args.yml" else {}),
+        ("seed" if payload_in == "args.yml" else "n_envs"): 0,
+    }  # the payload runs under the zoo's loader ...
+    assert marker.exists()
+    marker.unlink()
+    for command in (["plot", str(tmp_path), "-o", str(tmp_path / "curves.png")], ["evaluate", str(run)]):
+        assert main(command) == 2  # ... and not under ours
+        assert f"{payload_in} is not a run file sb3_meta reads" in single_error_line(capsys)
+        assert not marker.exists()
+
+
+def test_plot_opens_no_pickle(tmp_path, capsys):
+    run = _run_folder(tmp_path)
+    marker = tmp_path / "marker"
+    for path in (run / "sb3_meta-Navigation2D-v0" / "vecnormalize.pkl", run / "replay_buffer.pkl"):
+        path.write_bytes(pickle.dumps(_Payload(marker)))
+    pickle.loads((run / "replay_buffer.pkl").read_bytes())  # the files run their payload when unpickled ...
+    assert marker.exists()
+    marker.unlink()
+    assert main(["plot", str(tmp_path), "-o", str(tmp_path / "curves.png")]) == 0  # ... plot does not unpickle them
+    assert "meta_trpo" in capsys.readouterr().out and not marker.exists()
+
+
+def test_run_files_are_plain_yaml_that_a_safe_loader_reads(two_seeds):
+    run = zoo.find_run_folders([two_seeds])[0]
+    for name in ("args.yml", "config.yml"):
+        text = next(run.glob(f"*/{name}")).read_text()
+        assert "!!" not in text
+        assert yaml.safe_load(text) == yaml.load(text, Loader=yaml.UnsafeLoader)  # the zoo's own readers agree
+    loaded = zoo.load_zoo_run(run)
+    assert loaded.args["hyperparams"]["policy_kwargs"] == {"net_arch": [8]} and loaded.hyperparams["meta_batch_size"] == 2
+    python_values = {"f": th.nn.ReLU, "t": (1, np.float32(0.5)), 2: {"s": {3}}, "o": argparse.Namespace(a=1)}
+    assert zoo.plain_data(python_values) == {
+        "f": "torch.nn.modules.activation.ReLU",
+        "t": [1, 0.5],
+        2: {"s": [3]},
+        "o": "Namespace(a=1)",
+    }
+
+
+def test_rl_zoos_own_run_files_are_read_without_their_python_tags(tmp_path):
+    from collections import OrderedDict
+
+    path = tmp_path / "config.yml"
+    path.write_text(yaml.dump(OrderedDict([("policy_kwargs", {"activation_fn": th.nn.Tanh}), ("shape", (2, 3))])))
+    assert "!!python/object/apply:collections.OrderedDict" in path.read_text()  # as rl_zoo3's ExperimentManager writes
+    assert zoo.read_run_yaml(path) == {"policy_kwargs": {"activation_fn": "torch.nn.modules.activation.Tanh"}, "shape": [2, 3]}
+
+
+def test_evaluate_a_truncated_model_gets_one_error_line(tmp_path, capsys):
+    from sb3_meta import MetaTRPO, Navigation2DEnv
+
+    run = _run_folder(tmp_path)
+    model = MetaTRPO(
+        "MlpPolicy", Navigation2DEnv(n_envs=4), meta_batch_size=2, episodes_per_task=2, policy_kwargs={"net_arch": [8]}
+    )
+    model.save(tmp_path / "whole.zip")
+    whole = (tmp_path / "whole.zip").read_bytes()
+    (run / "sb3_meta-Navigation2D-v0.zip").write_bytes(whole[: len(whole) // 2])  # a copy cut short
+    assert main(["evaluate", str(run)]) == 2
+    assert "sb3_meta-Navigation2D-v0.zip is not a " in single_error_line(capsys)

@@ -173,8 +173,9 @@ class MQLAdaptationMixin:
     ) -> MQLTaskPolicies:
         """Adapt to each task on all its episodes so far (``rounds[k][task]``); MQL adapts once per call.
 
-        Before any training (or with ``adaptation=False``) the meta-trained policy is returned (with a warning
-        in the first case).
+        Before any training, without the meta-training replay buffer (a loaded model whose buffer was not loaded)
+        or with ``adaptation=False``, the meta-trained policy is returned (with a warning naming the reason in the
+        first two cases).
         """
         self.check_meta_test(None, inner_lr)
         if len(rounds) == 0:
@@ -182,7 +183,15 @@ class MQLAdaptationMixin:
         if not self.adaptation:
             return self.meta_policies(len(rounds[0]))
         if not self._can_adapt():
-            warnings.warn("MQL has not been trained yet: the adapted policies are the meta-trained one.", stacklevel=2)
+            if self._n_updates == 0:
+                problem = "MQL has not been trained yet"
+            else:  # a loaded model: SB3 saves the replay buffer apart from the model
+                problem = (
+                    "MQL's adaptation recycles the meta-training replay buffer, which is empty here (a model loaded "
+                    "without its buffer: save it with model.save_replay_buffer or train --save-replay-buffer, load it "
+                    "with model.load_replay_buffer), so it has no data to adapt on"
+                )
+            warnings.warn(f"{problem}: the adapted policies are the meta-trained one.", stacklevel=2)
             return self.meta_policies(len(rounds[0]))
         per_task = [[episode for round_episodes in rounds for episode in round_episodes[i]] for i in range(len(rounds[0]))]
         return MQLTaskPolicies([self.adapt_to_task_episodes(episodes) for episodes in per_task])

@@ -10,7 +10,8 @@ samplers to ``rl_zoo3.hyperparams_opt``; :func:`train` runs the zoo's own ``rl_z
 * :mod:`.manager`: :class:`MetaExperimentManager` (config files, env, evaluation, CSV log, trial objective).
 * :mod:`.envs`: the training env (sub-envs -> TaskVecEnv -> the zoo's wrappers); :mod:`.callbacks`: the meta-test
   protocol on the zoo's clock, ``evaluations.npz`` with SB3's keys, Optuna trial reports.
-* :mod:`.runs`: a run folder read back (settings, models, env, learning curves); :mod:`.command`: :func:`train`.
+* :mod:`.runs`: a run folder read back (settings, models, env, learning curves) and its YAML files written and read
+  as plain data; :mod:`.command`: :func:`train`.
 
 A YAML block holds the zoo's keys (``n_timesteps`` in env steps, pre- and post-adaptation; ``n_envs``,
 ``policy``, ``policy_kwargs``, ``env_kwargs``, ``normalize``, ``callback``, ``frame_stack``...) and the
@@ -59,12 +60,16 @@ from sb3_meta.integrations.rl_zoo3.registration import (
     register_algorithms,
 )
 from sb3_meta.integrations.rl_zoo3.runs import (
+    RunFileLoader,
     ZooRun,
     exponential_smoothing,
     find_run_folders,
     learning_curve,
     load_zoo_run,
+    plain_data,
+    read_run_yaml,
     run_folder,
+    write_run_yaml,
 )
 
 __all__ = [
@@ -77,6 +82,7 @@ __all__ = [
     "MetaExperimentManager",
     "MetaTrialEvalCallback",
     "MetaZooEvalCallback",
+    "RunFileLoader",
     "SaveVecNormalizeCallback",
     "ZooRun",
     "ZooUsageError",
@@ -93,10 +99,13 @@ __all__ = [
     "load_zoo_run",
     "make_zoo_meta_env",
     "meta_algorithms",
+    "plain_data",
+    "read_run_yaml",
     "register_algorithms",
     "run_folder",
     "sample_meta_ppo_params",
     "sample_meta_trpo_params",
     "save_vec_normalize",
     "train",
+    "write_run_yaml",
 ]

@@ -11,6 +11,7 @@ from collections.abc import Iterator, Sequence
 from typing import Any
 
 import rl_zoo3.train
+import rl_zoo3.utils
 
 from sb3_meta.integrations.rl_zoo3.checks import ZooUsageError, check_algo, check_env_id
 from sb3_meta.integrations.rl_zoo3.manager import MetaExperimentManager
@@ -27,9 +28,28 @@ def _train_arguments(argv: Sequence[str]) -> argparse.Namespace:
     parser.add_argument("-n", "--n-timesteps", type=int, default=-1)
     parser.add_argument("-i", "--trained-agent", default="")
     parser.add_argument("--gym-packages", nargs="+", default=[])
+    for flag in ("--env-kwargs", "--eval-env-kwargs", "-params"):  # the zoo's StoreDict flags: key:<Python value>
+        parser.add_argument(flag, *(["--hyperparams"] if flag == "-params" else []), nargs="+", default=[])
     parser.add_argument("-h", "--help", action="store_true")
     args, _ = parser.parse_known_args(list(argv))
     return args
+
+
+def _check_python_values(flag: str, arguments: Sequence[str]) -> None:
+    """Raise :class:`ZooUsageError` unless each ``key:value`` of ``flag`` is one the zoo's ``StoreDict`` evaluates.
+
+    The zoo evaluates ``value`` as Python (in ``rl_zoo3.utils``'s namespace) while it parses its command line, where
+    a typo gives a traceback.
+    """
+    for argument in arguments:
+        key, _, value = argument.partition(":")
+        try:
+            eval(value, dict(vars(rl_zoo3.utils)))  # the user's own command line, as the zoo evaluates it next
+        except Exception as error:
+            raise ZooUsageError(
+                f"{flag} {argument!r}: {value!r} is not a Python value for {key!r} ({type(error).__name__}: {error}); "
+                "write key:value, strings in quotes, e.g. inner_lr:0.1 policy:'MlpPolicy'."
+            ) from error
 
 
 def _ray_options(argv: list[str]) -> tuple[list[str], dict[str, Any] | None]:
@@ -80,7 +100,8 @@ def train(argv: Sequence[str]) -> None:
 
     :param argv: the zoo's command line (``--algo meta_trpo --env sb3_meta/Navigation2D-v0 -n 10000 ...``)
     :raises ZooUsageError: unknown algorithm or env id, missing hyperparameter file or block, a key the
-        algorithm does not accept, a missing ``--trained-agent``
+        algorithm does not accept, a missing ``--trained-agent``, a ``--gym-packages`` module that does not import,
+        a ``-params`` / ``--env-kwargs`` value that is not Python
     """
     argv, ray_options = _ray_options(list(argv))
     args = _train_arguments(argv)
@@ -91,7 +112,13 @@ def train(argv: Sequence[str]) -> None:
         argv = ["--help"]
     else:
         for module in args.gym_packages:  # the zoo imports them too, after the env id check below needs them
-            importlib.import_module(module)
+            try:
+                importlib.import_module(module)
+            except ImportError as error:
+                raise ZooUsageError(f"--gym-packages: cannot import {module!r} ({error}).") from error
+        for flag, values in (("--env-kwargs", args.env_kwargs), ("--eval-env-kwargs", args.eval_env_kwargs)):
+            _check_python_values(flag, values)
+        _check_python_values("-params", args.hyperparams)
         check_env_id(args.env, check_algo(args.algo))
         if args.trained_agent and not (args.trained_agent.endswith(".zip") and os.path.isfile(args.trained_agent)):
             raise ZooUsageError(f"--trained-agent {args.trained_agent} is not a saved model (.zip file).")

@@ -15,12 +15,19 @@ against the constructor before anything is built. For sb3_meta's:
   ``-optimize`` scores a trial with it (the zoo's ``objective``, with
   :class:`~sb3_meta.integrations.rl_zoo3.callbacks.MetaTrialEvalCallback` as its ``TrialEvalCallback``).
 * **Logs.** A ``progress.csv`` in the run folder (one row per meta-iteration), next to stdout and TensorBoard.
+* **Run files.** ``args.yml`` and ``config.yml`` as plain YAML, which a safe loader reads back
+  (:func:`~sb3_meta.integrations.rl_zoo3.runs.write_run_yaml`), for every algorithm.
+* **Replay buffers.** With ``--save-replay-buffer`` each checkpoint ``rl_model_<N>_steps.zip`` gets its buffer,
+  ``rl_model_replay_buffer_<N>_steps.pkl`` (SB3's ``CheckpointCallback(save_replay_buffer=True)``), which
+  ``-i rl_model_<N>_steps.zip`` loads again.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import re
+import sys
 from collections.abc import Callable
 from typing import Any
 
@@ -28,16 +35,18 @@ import rl_zoo3.exp_manager
 import yaml
 from rl_zoo3.exp_manager import ExperimentManager
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 from stable_baselines3.common.logger import make_output_format
 from stable_baselines3.common.utils import configure_logger
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecFrameStack
 
 from sb3_meta.common.callbacks import MetaEvalCallback
+from sb3_meta.common.io import atomic_write_text
 from sb3_meta.integrations.rl_zoo3.callbacks import MetaTrialEvalCallback, MetaZooEvalCallback, SaveVecNormalizeCallback
 from sb3_meta.integrations.rl_zoo3.checks import ZooUsageError, check_hyperparameters
 from sb3_meta.integrations.rl_zoo3.envs import make_zoo_meta_env, save_vec_normalize
 from sb3_meta.integrations.rl_zoo3.registration import default_config_path, is_meta_algorithm
+from sb3_meta.integrations.rl_zoo3.runs import write_run_yaml
 
 __all__ = ["MetaExperimentManager"]
 
@@ -152,6 +161,14 @@ class MetaExperimentManager(ExperimentManager):
         # deprecated `adapt` key would shadow the model's adapt() method.
         adapt_layers = hyperparams.pop("adapt_layers", hyperparams.pop("adapt", None)) if self.is_meta else None
         model = super()._load_pretrained_agent(hyperparams, env)
+        checkpoint = re.fullmatch(r"(.*)_(\d+)_steps\.zip", os.path.basename(self.trained_agent))
+        if checkpoint is not None and hasattr(model, "load_replay_buffer"):
+            # A checkpoint's own buffer (the zoo loads the final model's replay_buffer.pkl, of another time, if any).
+            prefix, steps = checkpoint.groups()
+            buffer = os.path.join(os.path.dirname(self.trained_agent), f"{prefix}_replay_buffer_{steps}_steps.pkl")
+            if os.path.isfile(buffer):
+                print(f"Loading the checkpoint's replay buffer {buffer}")
+                model.load_replay_buffer(buffer, truncate_last_traj=self.truncate_last_trajectory)
         if adapt_layers is not None and getattr(model, "adapt_layers", adapt_layers) != adapt_layers:
             raise ZooUsageError(
                 f"{self.trained_agent} adapts {model.adapt_layers!r} parameters, the hyperparameters say "  # type: ignore[attr-defined]
@@ -166,6 +183,9 @@ class MetaExperimentManager(ExperimentManager):
         eval_freq, self.eval_freq = self.eval_freq, -1
         super().create_callbacks()  # progress bar and checkpoints, as the zoo makes them
         self.eval_freq = eval_freq
+        for callback in self.callbacks:
+            if isinstance(callback, CheckpointCallback):  # --save-replay-buffer: each checkpoint with its buffer
+                callback.save_replay_buffer = self.save_replay_buffer
         # One evaluator per run (two would write the same eval/ keys): an --eval-freq on the command line replaces
         # the hyperparameters' MetaEvalCallback; without one, that callback is the run's evaluator.
         yaml_evaluators = [callback for callback in self.callbacks if isinstance(callback, MetaEvalCallback)]
@@ -191,6 +211,22 @@ class MetaExperimentManager(ExperimentManager):
                     verbose=self.verbose,
                 )
             )
+
+    def _save_config(self, saved_hyperparams: dict[str, Any]) -> None:
+        """The zoo's run files, ``config.yml``, ``args.yml`` (as plain YAML a safe loader reads) and ``command.txt``.
+
+        The zoo's ``yaml.dump`` writes Python tags (its ``OrderedDict``, classes given with ``-params``) that only
+        ``yaml.UnsafeLoader`` reads; :func:`~sb3_meta.integrations.rl_zoo3.runs.write_run_yaml` writes classes and
+        functions as their dotted names.
+
+        :param saved_hyperparams: the hyperparameter block as read (before the zoo's preprocessing)
+        """
+        write_run_yaml(os.path.join(self.params_path, "config.yml"), saved_hyperparams)
+        arguments = vars(self.args)
+        write_run_yaml(os.path.join(self.params_path, "args.yml"), {key: arguments[key] for key in sorted(arguments)})
+        command = " ".join(getattr(sys, "orig_argv", ["python3", *sys.argv]))
+        atomic_write_text(os.path.join(self.params_path, "command.txt"), command)
+        print(f"Log path: {self.save_path}")
 
     def learn(self, model: BaseAlgorithm) -> None:
         if self.is_meta:

@@ -1,14 +1,21 @@
 """Reading back a run folder of ``python -m sb3_meta train``: settings, models, the env again, learning curves.
 
 The folder is the zoo's (``<log folder>/<algo>/<env name>_<id>``) and is read with the zoo's helpers
-(``rl_zoo3.utils.get_saved_hyperparams``, ``get_model_path``, ``get_latest_run_id``, ``get_wrapper_class``).
+(``get_model_path``, ``get_latest_run_id``, ``get_wrapper_class``), except ``args.yml`` and ``config.yml``:
+those are read with :func:`read_run_yaml`, a safe loader, where the zoo reads them with ``yaml.UnsafeLoader``.
+
+What is safe to open: reading a run's settings and learning curves (:class:`ZooRun`, :func:`learning_curve`,
+``python -m sb3_meta plot``) runs nothing from the folder. Its models (``.zip``), ``vecnormalize.pkl`` and
+replay buffers (``.pkl``) are pickles, which can run code when they are loaded (:meth:`ZooRun.make_env`,
+:meth:`ZooRun.load_model`, ``evaluate``, ``record-video``): load those only from a source you trust.
 """
 
 from __future__ import annotations
 
 import csv
 import os
-from collections.abc import Sequence
+import pickle
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -18,18 +25,123 @@ import yaml
 from huggingface_sb3 import EnvironmentName
 from stable_baselines3.common.vec_env import VecEnv, VecFrameStack, VecNormalize
 
+from sb3_meta.common.io import atomic_write_text
 from sb3_meta.integrations.rl_zoo3.checks import ZooUsageError
 from sb3_meta.integrations.rl_zoo3.envs import make_zoo_meta_env
 from sb3_meta.integrations.rl_zoo3.registration import register_algorithms
 
-__all__ = ["ZooRun", "exponential_smoothing", "find_run_folders", "learning_curve", "load_zoo_run", "run_folder"]
+__all__ = [
+    "RunFileLoader",
+    "ZooRun",
+    "exponential_smoothing",
+    "find_run_folders",
+    "learning_curve",
+    "load_zoo_run",
+    "plain_data",
+    "read_run_yaml",
+    "run_folder",
+    "write_run_yaml",
+]
+
+
+class RunFileLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that also reads the plain data rl_zoo3's ``yaml.dump`` writes, without running anything.
+
+    ``!!python/object/apply:collections.OrderedDict`` (a list of pairs) is read as a dict, ``!!python/tuple`` as a
+    list and ``!!python/name:module.name`` as the string ``"module.name"`` (never imported); every other Python tag
+    is an error, as in ``yaml.safe_load``.
+    """
+
+
+def _ordered_dict(loader: RunFileLoader, node: yaml.Node) -> dict[Any, Any]:
+    arguments = loader.construct_sequence(node, deep=True) if isinstance(node, yaml.SequenceNode) else None
+    try:
+        if arguments and len(arguments) == 1 and all(isinstance(pair, list) and len(pair) == 2 for pair in arguments[0]):
+            return dict(arguments[0])
+    except TypeError:  # a key that is not hashable
+        pass
+    raise yaml.constructor.ConstructorError(
+        None, None, "expected an OrderedDict written as a list of [key, value] pairs", node.start_mark
+    )
+
+
+RunFileLoader.add_constructor("tag:yaml.org,2002:python/object/apply:collections.OrderedDict", _ordered_dict)
+RunFileLoader.add_constructor(
+    "tag:yaml.org,2002:python/tuple", lambda loader, node: loader.construct_sequence(node, deep=True)
+)
+RunFileLoader.add_multi_constructor("tag:yaml.org,2002:python/name:", lambda loader, suffix, node: suffix)
+
+
+def read_run_yaml(path: str | Path) -> dict[str, Any]:
+    """A run file (``args.yml``, ``config.yml``) as a dict, read with :class:`RunFileLoader`: no code runs.
+
+    :param path: the YAML file
+    :raises ZooUsageError: the file is not YAML, not a mapping, or names a Python object other than the plain
+        data rl_zoo3 writes
+    """
+    try:
+        with open(path) as file:
+            data = yaml.load(file, Loader=RunFileLoader)  # a safe loader (see RunFileLoader)
+    except yaml.YAMLError as error:
+        raise ZooUsageError(
+            f"{path} is not a run file sb3_meta reads (plain YAML only; nothing in it was run): {' '.join(str(error).split())}"
+        ) from error
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ZooUsageError(f"{path} is not a run file sb3_meta reads: expected a mapping, got {type(data).__name__}.")
+    return data
+
+
+def plain_data(value: Any) -> Any:
+    """``value`` as data a safe YAML loader reads back: dicts, lists, strings, numbers, booleans and ``None``.
+
+    Tuples and sets become lists, NumPy scalars and arrays numbers and lists, classes and functions their dotted
+    name (``"torch.nn.modules.activation.ReLU"``), any other object its ``repr``; keys that are not strings,
+    numbers, booleans or ``None`` become their ``str``.
+
+    :param value: what to write (``-params`` values are Python objects: the zoo evaluates them)
+    """
+    for kind in (bool, int, float, str):  # bool before int; exact types (yaml.safe_dump refuses subclasses)
+        if isinstance(value, kind):
+            return kind(value)
+    if value is None:
+        return None
+    if isinstance(value, np.generic):
+        return plain_data(value.item())
+    if isinstance(value, np.ndarray):
+        return plain_data(value.tolist())
+    if isinstance(value, Mapping):
+        return {_plain_key(key): plain_data(item) for key, item in value.items()}
+    if isinstance(value, (set, frozenset)):
+        return [plain_data(item) for item in sorted(value, key=repr)]
+    if isinstance(value, (list, tuple)):
+        return [plain_data(item) for item in value]
+    if callable(value) and hasattr(value, "__qualname__"):
+        return f"{getattr(value, '__module__', None) or ''}.{value.__qualname__}".lstrip(".")
+    return repr(value)
+
+
+def _plain_key(key: Any) -> Any:
+    plain = plain_data(key)
+    return plain if plain is None or isinstance(plain, (bool, int, float, str)) else str(key)
+
+
+def write_run_yaml(path: str | Path, data: Mapping[str, Any]) -> None:
+    """Write a run file (``args.yml``, ``config.yml``) as :func:`plain_data`, atomically, in ``data``'s key order.
+
+    :param path: the YAML file
+    :param data: the settings
+    """
+    atomic_write_text(path, yaml.safe_dump(plain_data(data), sort_keys=False))
 
 
 class ZooRun:
     """A run folder the zoo wrote (``<log folder>/<algo>/<env name>_<id>``): its settings and saved models.
 
-    ``args.yml`` and ``config.yml`` are read as rl_zoo3's ``enjoy`` reads them (YAML that may name Python
-    objects): open only run folders you trust, as for the pickled models in them.
+    ``args.yml`` and ``config.yml`` are read with :func:`read_run_yaml` (plain data only: nothing in them runs).
+    The models, ``vecnormalize.pkl`` and replay buffers are pickles, opened only by :meth:`make_env` and
+    :meth:`load_model`: call those on folders from a source you trust.
 
     :param folder: the run folder
     """
@@ -45,9 +157,9 @@ class ZooRun:
                 "<log folder>/<algo>/<env name>_<id>, e.g. logs/meta_trpo/sb3_meta-Navigation2D-v0_1."
             )
         self.params_path = args_files[0].parent
-        with open(args_files[0]) as file:
-            self.args: dict[str, Any] = dict(yaml.load(file, Loader=yaml.UnsafeLoader) or {})  # as rl_zoo3.enjoy does
-        self.hyperparams: dict[str, Any] = rl_zoo3.utils.get_saved_hyperparams(str(self.params_path))[0]
+        self.args: dict[str, Any] = read_run_yaml(args_files[0])
+        config = self.params_path / "config.yml"
+        self.hyperparams: dict[str, Any] = read_run_yaml(config) if config.is_file() else {}
         self.algo: str = str(self.args.get("algo", self.folder.parent.name))
         self.env_id: str = str(self.args.get("env", ""))
         self.seed: int = int(self.args.get("seed", 0) or 0)
@@ -88,7 +200,8 @@ class ZooRun:
     def make_env(self, n_envs: int | None = None, split: str = "test", seed: int | None = None, **env_kwargs: Any) -> VecEnv:
         """The training env's construction again (wrappers, saved ``VecNormalize`` statistics) on ``split``.
 
-        ``env_kwargs`` update the run's (e.g. ``render_mode="rgb_array"``).
+        ``env_kwargs`` update the run's (e.g. ``render_mode="rgb_array"``). The wrappers ``config.yml`` names are
+        imported and ``vecnormalize.pkl`` is a pickle: build envs of runs from a source you trust only.
         """
         env = make_zoo_meta_env(
             self.env_id,
@@ -101,7 +214,12 @@ class ZooRun:
         )
         stats = self.params_path / "vecnormalize.pkl"
         if stats.is_file():
-            env = VecNormalize.load(str(stats), env)
+            try:
+                env = VecNormalize.load(str(stats), env)
+            except (pickle.UnpicklingError, EOFError, AttributeError, ImportError, ValueError) as error:
+                raise ZooUsageError(
+                    f"{stats} is not readable VecNormalize statistics ({type(error).__name__}: {error})."
+                ) from error
             env.training = False
             env.norm_reward = False
         frame_stack = self.hyperparams.get("frame_stack")
@@ -110,16 +228,37 @@ class ZooRun:
     def load_model(
         self, env: VecEnv | None = None, load_best: bool = False, checkpoint: int | None = None, **kwargs: Any
     ) -> Any:
-        """Load the run's model with its algorithm's class (and ``replay_buffer.pkl`` when the run saved one)."""
+        """Load the run's model with its algorithm's class, and the replay buffer saved with it.
+
+        The final model's buffer is ``replay_buffer.pkl``, checkpoint ``N``'s ``rl_model_replay_buffer_N_steps.pkl``
+        (``train --save-replay-buffer`` writes both; MQL adapts with it). The model and the buffer are pickles, which
+        can run code when loaded: load runs from a source you trust only.
+
+        :param env: the env to load the model with
+        :param load_best: ``best_model.zip`` instead of the final model
+        :param checkpoint: the checkpoint ``rl_model_<checkpoint>_steps.zip`` instead of the final model
+        :param kwargs: passed to the algorithm's ``load``
+        :raises ZooUsageError: the model is missing or not a readable model of the run's algorithm
+        """
         register_algorithms()
         algo_class = rl_zoo3.utils.ALGOS.get(self.algo)
         if algo_class is None:
             raise ZooUsageError(f"{self.folder} was trained with {self.algo!r}, which is not available here.")
-        model = algo_class.load(str(self.model_path(load_best, checkpoint)), env=env, **kwargs)
-        replay_buffer = self.folder / "replay_buffer.pkl"  # written by --save-replay-buffer; MQL adapts with it
+        path = self.model_path(load_best, checkpoint)
+        try:
+            model = algo_class.load(str(path), env=env, **kwargs)
+        except ValueError as error:  # sb3_meta's load names the file and what is wrong with it
+            raise ZooUsageError(" ".join(str(error).split())) from error
+        replay_buffer = self.replay_buffer_path(checkpoint)
         if hasattr(model, "load_replay_buffer") and replay_buffer.is_file():
             model.load_replay_buffer(str(replay_buffer))
         return model
+
+    def replay_buffer_path(self, checkpoint: int | None = None) -> Path:
+        """The replay buffer saved with the final model (``replay_buffer.pkl``) or with checkpoint ``checkpoint``."""
+        if checkpoint is None:
+            return self.folder / "replay_buffer.pkl"
+        return self.folder / f"rl_model_replay_buffer_{checkpoint}_steps.pkl"
 
 
 def load_zoo_run(folder: str | Path) -> ZooRun:
