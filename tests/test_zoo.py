@@ -7,8 +7,10 @@ import json
 import os
 import pathlib
 import pickle
+import signal
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -542,3 +544,54 @@ def test_evaluate_a_truncated_model_gets_one_error_line(tmp_path, capsys):
     (run / "sb3_meta-Navigation2D-v0.zip").write_bytes(whole[: len(whole) // 2])  # a copy cut short
     assert main(["evaluate", str(run)]) == 2
     assert "sb3_meta-Navigation2D-v0.zip is not a " in single_error_line(capsys)
+
+
+# --------------------------------------------------------------------------------------------------------------------
+# A killed or preempted run is never lost
+# --------------------------------------------------------------------------------------------------------------------
+def test_mql_checkpoints_hold_their_replay_buffer_and_load_it_again(tmp_path, capsys):
+    extra = ["--save-replay-buffer", "--eval-freq", "-1", "--save-freq", "200", "-params", *small_params("mql")]
+    assert main(zoo_train_command("mql", tmp_path, extra=extra)) == 0
+    run = zoo.load_zoo_run(tmp_path / "mql" / "sb3_meta-Navigation2D-v0_1")
+    sizes = [run.load_model(checkpoint=steps).replay_buffer.size() for steps in (200, 400)]
+    assert 0 < sizes[0] < sizes[1]  # each checkpoint with the buffer of its time
+    capsys.readouterr()
+    checkpoint = run.folder / "rl_model_200_steps.zip"
+    assert main(zoo_train_command("mql", tmp_path, extra=[*extra, "-n", "100", "-i", str(checkpoint)])) == 0
+    assert (
+        f"Loading the checkpoint's replay buffer {run.folder / 'rl_model_replay_buffer_200_steps.pkl'}"
+        in capsys.readouterr().out
+    )
+    (run.folder / "rl_model_replay_buffer_200_steps.pkl").unlink()
+    with pytest.warns(UserWarning, match="recycles the meta-training replay buffer, which is empty here"):
+        assert main(["evaluate", str(run.folder), "--load-checkpoint", "200", "--n-tasks", "1", "--plot", ""]) == 0
+
+
+def test_sigterm_stops_a_zoo_run_and_saves_it_as_ctrl_c_does(tmp_path):
+    command = zoo_train_command(
+        "meta_trpo", tmp_path, extra=["--eval-freq", "-1", "--save-freq", "-1", "-params", *small_params("meta_trpo")]
+    )
+    command[command.index("-n") + 1] = str(10**9)
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    process = subprocess.Popen(
+        [sys.executable, "-m", "sb3_meta", *command],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    run = tmp_path / "meta_trpo" / "sb3_meta-Navigation2D-v0_1"
+    try:
+        deadline = time.monotonic() + 240
+        while not ((run / "progress.csv").is_file() and len((run / "progress.csv").read_text().splitlines()) >= 2):
+            assert process.poll() is None and time.monotonic() < deadline, "the run did not start training"
+            time.sleep(0.2)
+        process.send_signal(signal.SIGTERM)  # a meta-iteration has been logged: training is under way
+        _, err = process.communicate(timeout=240)
+    finally:
+        process.kill()
+    assert process.returncode == 0, err[-3000:]
+    assert "SIGTERM: training stops and the model is saved" in err
+    model = zoo.load_zoo_run(run).load_model()
+    assert 0 < model.num_timesteps < 10**9

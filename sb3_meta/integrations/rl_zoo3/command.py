@@ -6,7 +6,9 @@ import argparse
 import contextlib
 import importlib
 import os
+import signal
 import sys
+import threading
 from collections.abc import Iterator, Sequence
 from typing import Any
 
@@ -88,6 +90,33 @@ def _zoo_running(argv: Sequence[str], ray_options: dict[str, Any] | None = None)
         rl_zoo3.train.ExperimentManager = original_manager  # type: ignore[misc]
 
 
+@contextlib.contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """SIGTERM (what Slurm and most schedulers send before killing a job) does what Ctrl-C does while the zoo runs.
+
+    The first one raises ``KeyboardInterrupt``, on which the zoo stops training and saves the model and the run
+    files; later ones are ignored so that the save completes. Outside the main thread nothing changes.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    received = False
+
+    def interrupt(signum: int, frame: Any) -> None:
+        nonlocal received
+        if received:
+            return
+        received = True
+        print("SIGTERM: training stops and the model is saved, as after Ctrl-C.", file=sys.stderr, flush=True)
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def train(argv: Sequence[str]) -> None:
     """``python -m sb3_meta train ...``: check the command line, then run ``rl_zoo3.train.train()`` with sb3_meta registered.
 
@@ -96,7 +125,8 @@ def train(argv: Sequence[str]) -> None:
     training env's sub-envs in Ray actors (:class:`~sb3_meta.vec_env.RayVecEnv`). Without ``-conf``, sb3_meta's
     algorithms read ``sb3_meta/zoo_configs/<algo>.yml``
     (:func:`~sb3_meta.integrations.rl_zoo3.registration.default_config_path`), the zoo's own algorithms the zoo's
-    files; :class:`MetaExperimentManager` checks the block before anything is built.
+    files; :class:`MetaExperimentManager` checks the block before anything is built. SIGTERM stops training and
+    saves the run as Ctrl-C (SIGINT) does.
 
     :param argv: the zoo's command line (``--algo meta_trpo --env sb3_meta/Navigation2D-v0 -n 10000 ...``)
     :raises ZooUsageError: unknown algorithm or env id, missing hyperparameter file or block, a key the
@@ -122,5 +152,5 @@ def train(argv: Sequence[str]) -> None:
         check_env_id(args.env, check_algo(args.algo))
         if args.trained_agent and not (args.trained_agent.endswith(".zip") and os.path.isfile(args.trained_agent)):
             raise ZooUsageError(f"--trained-agent {args.trained_agent} is not a saved model (.zip file).")
-    with _zoo_running(argv, ray_options):
+    with _zoo_running(argv, ray_options), _sigterm_as_interrupt():
         rl_zoo3.train.train()
