@@ -199,7 +199,12 @@ def run_folder_of(args: argparse.Namespace) -> Any:
 
 
 def evaluate(args: argparse.Namespace) -> int:
-    """Meta-test a trained model folder: return and success before adaptation and after each step, on held-out tasks."""
+    """Meta-test a trained model folder: return and success before adaptation and after each step, on held-out tasks.
+
+    The model zip, ``vecnormalize.pkl`` and the replay buffer are pickles, and the run's ``--gym-packages`` and env
+    wrappers are imported: loading them can run any code their author put in them. Evaluate runs from a source you
+    trust only (``plot`` runs nothing from a run folder).
+    """
     _set_threads(args.num_threads)
     from sb3_meta.common.evaluation import evaluate_adaptation
 

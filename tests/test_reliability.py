@@ -2,6 +2,7 @@
 
 import json
 import os
+import pickle
 import signal
 import subprocess
 import sys
@@ -368,3 +369,15 @@ def test_finite_update_clears_gradients_of_a_non_finite_loss():
     loss = layer(th.ones(1, 2)).sum()
     loss.backward()
     assert finite_update(loss, layer.parameters(), "the test step")
+
+
+def test_an_unreadable_replay_buffer_gets_a_clear_error(tmp_path):
+    model = MQL("MlpPolicy", navigation(2), **MQL_KWARGS)
+    model.save_replay_buffer(tmp_path / "buffer")
+    whole = (tmp_path / "buffer.pkl").read_bytes()
+    (tmp_path / "cut.pkl").write_bytes(whole[: len(whole) // 2])
+    (tmp_path / "other.pkl").write_bytes(pickle.dumps({"not": "a buffer"}))
+    for name in ("cut.pkl", "other.pkl"):
+        with pytest.raises(ValueError, match=f"{name} is not a readable replay buffer"):
+            model.load_replay_buffer(tmp_path / name)
+    model.load_replay_buffer(tmp_path / "buffer.pkl")

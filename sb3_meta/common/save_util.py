@@ -8,7 +8,11 @@
 - the archive records the class that saved it, so loading a ``MetaPPO`` file as ``MetaTRPO`` says so
   instead of failing deep inside the optimizer state;
 - a file that is not a readable model of the class (truncated, not a zip, a corrupt ``.pth``, a
-  missing ``pytorch_variables.pth``) gets a ``ValueError`` that names the file and what is wrong.
+  missing ``pytorch_variables.pth``) or not a readable replay buffer gets a ``ValueError`` that names the
+  file and what is wrong.
+
+Model zips and replay buffers are pickles, as in SB3: loading one can run any code its author put in it,
+so load them from a source you trust only.
 """
 
 from __future__ import annotations
@@ -66,7 +70,7 @@ def saved_algorithm(path: str | pathlib.Path | io.BufferedIOBase) -> str | None:
 
 
 class AtomicSaveLoadMixin:
-    """Atomic ``save`` / ``save_replay_buffer`` and checked ``load`` for an SB3 ``BaseAlgorithm`` subclass."""
+    """Atomic ``save`` / ``save_replay_buffer``, checked ``load`` / ``load_replay_buffer``, for an SB3 ``BaseAlgorithm``."""
 
     def save(self, path: str | pathlib.Path | io.BufferedIOBase, exclude: Any = None, include: Any = None) -> None:
         """Save like SB3 (a ``.zip`` is added to a path without suffix), through a temporary file renamed into place."""
@@ -85,6 +89,22 @@ class AtomicSaveLoadMixin:
         with atomic_open(_with_suffix(path, "pkl")) as file:
             super().save_replay_buffer(file)  # type: ignore[misc]
 
+    def load_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase, truncate_last_traj: bool = True) -> None:
+        """Load a replay buffer like SB3; a file that is not a readable buffer gets a ``ValueError`` naming it.
+
+        A replay buffer file is a pickle: loading one can run any code its author put in it. Load buffers from a
+        source you trust only.
+
+        :param path: the file ``save_replay_buffer`` wrote (``.pkl`` added to a path without suffix)
+        :param truncate_last_traj: passed to SB3 (HER buffers only)
+        """
+        try:
+            super().load_replay_buffer(path, truncate_last_traj)  # type: ignore[misc]
+        except FileNotFoundError:
+            raise
+        except (pickle.UnpicklingError, EOFError, AssertionError, AttributeError, ImportError, ValueError) as error:
+            raise ValueError(f"{path!s} is not a readable replay buffer ({type(error).__name__}: {error}).") from error
+
     @classmethod
     def load(  # type: ignore[misc]
         cls: type[SelfMixin],
@@ -96,7 +116,11 @@ class AtomicSaveLoadMixin:
         force_reset: bool = True,
         **kwargs: Any,
     ) -> SelfMixin:
-        """Load like SB3; a file that is not a readable model of this class gets a clear ``ValueError``."""
+        """Load like SB3; a file that is not a readable model of this class gets a clear ``ValueError``.
+
+        A model zip holds pickled objects (SB3's own warning): loading one can run any code its author put in it.
+        Load models from a source you trust only.
+        """
         saved = saved_algorithm(path)
         if saved is not None and saved != cls.__name__:
             raise ValueError(f"{path!s} holds a {saved} model, not a {cls.__name__}: load it with {saved}.load.")

@@ -215,7 +215,10 @@ class MetaOnPolicyAlgorithm(InnerLoopMixin, AtomicSaveLoadMixin, BaseAlgorithm):
 
     @classmethod
     def load(cls, path: Any, env: GymEnv | None = None, device: th.device | str = "auto", **kwargs: Any) -> Any:  # type: ignore[override]
-        """SB3's ``load``; the deprecated ``adapt=`` keyword is mapped to ``adapt_layers`` (it would shadow ``adapt()``)."""
+        """SB3's ``load``; the deprecated ``adapt=`` keyword is mapped to ``adapt_layers`` (it would shadow ``adapt()``).
+
+        A model zip holds pickled objects: load models from a source you trust only.
+        """
         if "adapt" in kwargs:
             kwargs["adapt_layers"] = resolve_adapt_layers("all", kwargs.pop("adapt"))
         return super().load(path, env=env, device=device, **kwargs)

@@ -159,7 +159,11 @@ class LearnedLoss(nn.Module):
 
     @classmethod
     def load(cls, path: str | pathlib.Path, device: th.device | str = "cpu") -> LearnedLoss:
-        """Load a loss saved with :meth:`save`; a file that is not one gets a clear ``ValueError``."""
+        """Load a loss saved with :meth:`save`; a file that is not one gets a clear ``ValueError``.
+
+        The file is read with ``torch.load(weights_only=True)``, whose unpickler builds tensors and plain containers
+        only; as for any saved model, load files from a source you trust.
+        """
         try:
             payload = th.load(path, map_location=device, weights_only=True)
         except FileNotFoundError:

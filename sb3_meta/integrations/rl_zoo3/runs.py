@@ -245,13 +245,13 @@ class ZooRun:
         if algo_class is None:
             raise ZooUsageError(f"{self.folder} was trained with {self.algo!r}, which is not available here.")
         path = self.model_path(load_best, checkpoint)
-        try:
-            model = algo_class.load(str(path), env=env, **kwargs)
-        except ValueError as error:  # sb3_meta's load names the file and what is wrong with it
-            raise ZooUsageError(" ".join(str(error).split())) from error
         replay_buffer = self.replay_buffer_path(checkpoint)
-        if hasattr(model, "load_replay_buffer") and replay_buffer.is_file():
-            model.load_replay_buffer(str(replay_buffer))
+        try:  # sb3_meta's load and load_replay_buffer name the file and what is wrong with it
+            model = algo_class.load(str(path), env=env, **kwargs)
+            if hasattr(model, "load_replay_buffer") and replay_buffer.is_file():
+                model.load_replay_buffer(str(replay_buffer))
+        except ValueError as error:
+            raise ZooUsageError(" ".join(str(error).split())) from error
         return model
 
     def replay_buffer_path(self, checkpoint: int | None = None) -> Path:
