@@ -43,12 +43,13 @@ def _temporary_pattern(target: pathlib.Path) -> re.Pattern[str]:
 
 
 def _lock(descriptor: int, blocking: bool = True) -> bool:
-    """Take an exclusive ``flock`` on ``descriptor``; ``False`` if another process holds it (non-blocking)."""
+    """Take an exclusive ``flock`` on ``descriptor``: ``False`` if another process holds it (non-blocking) or the file
+    system refuses locks (then no writer's temporary there is taken for stale)."""
     if fcntl is None:  # pragma: no cover - Windows
         return True
     try:
         fcntl.flock(descriptor, fcntl.LOCK_EX | (0 if blocking else fcntl.LOCK_NB))
-    except BlockingIOError:
+    except OSError:
         return False
     return True
 
@@ -62,7 +63,7 @@ def _create_temporary(target: pathlib.Path) -> tuple[int, pathlib.Path]:
             descriptor = os.open(temporary, _CREATE_FLAGS, 0o666)
         except FileExistsError:
             continue
-        _lock(descriptor)
+        _lock(descriptor)  # where locks are refused, the save goes on (and no temporary there is removed)
         try:  # a writer removing stale temporaries may have taken this one before it was locked
             if os.path.samestat(os.fstat(descriptor), os.stat(temporary)):
                 return descriptor, temporary
