@@ -504,6 +504,10 @@ def test_plot_opens_no_pickle(tmp_path, capsys):
     marker.unlink()
     assert main(["plot", str(tmp_path), "-o", str(tmp_path / "curves.png")]) == 0  # ... plot does not unpickle them
     assert "meta_trpo" in capsys.readouterr().out and not marker.exists()
+    objects = np.array([_Payload(marker)], dtype=object)  # np.savez pickles object arrays
+    np.savez(run / "evaluations.npz", timesteps=np.array([400]), adapt_steps=objects, returns=np.zeros((1, 1, 1)))
+    assert main(["plot", str(tmp_path), "--source", "eval", "-o", str(tmp_path / "eval.png")]) == 2
+    assert "evaluations.npz is not an evaluations file" in single_error_line(capsys) and not marker.exists()
 
 
 def test_run_files_are_plain_yaml_that_a_safe_loader_reads(two_seeds):

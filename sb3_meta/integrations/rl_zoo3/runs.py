@@ -15,6 +15,7 @@ from __future__ import annotations
 import csv
 import os
 import pickle
+import zipfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -326,13 +327,20 @@ def learning_curve(
         path = run.folder / "evaluations.npz"
         if not path.is_file():
             raise ZooUsageError(f"{path} does not exist (train with --eval-freq to write it).")
-        data = np.load(path)
-        steps = [int(k) for k in data["adapt_steps"]]
-        k = steps[-1] if adapt_steps is None else adapt_steps
-        if k not in steps:
-            raise ZooUsageError(f"{path} has the adaptation steps {steps}, not {k}.")
-        values = data["returns" if metric == "return" else "success"][:, steps.index(k)]
-        return data["timesteps"].astype(np.float64), values.mean(axis=-1)
+        try:
+            with np.load(path, allow_pickle=False) as data:  # numbers only: an object array (a pickle) is refused
+                steps = [int(k) for k in data["adapt_steps"]]
+                k = steps[-1] if adapt_steps is None else adapt_steps
+                if k not in steps:
+                    raise ZooUsageError(f"{path} has the adaptation steps {steps}, not {k}.")
+                values = data["returns" if metric == "return" else "success"][:, steps.index(k)]
+                return data["timesteps"].astype(np.float64), values.mean(axis=-1)
+        except ZooUsageError:
+            raise
+        except (ValueError, KeyError, IndexError, OSError, zipfile.BadZipFile) as error:
+            raise ZooUsageError(
+                f"{path} is not an evaluations file of the meta-test protocol ({type(error).__name__}: {error})."
+            ) from error
     if source != "progress":
         raise ZooUsageError(f"unknown source {source!r}: accepted values are 'progress' and 'eval'.")
     path = run.folder / "progress.csv"
