@@ -534,6 +534,10 @@ def test_rl_zoos_own_run_files_are_read_without_their_python_tags(tmp_path):
     path.write_text(yaml.dump(OrderedDict([("policy_kwargs", {"activation_fn": th.nn.Tanh}), ("shape", (2, 3))])))
     assert "!!python/object/apply:collections.OrderedDict" in path.read_text()  # as rl_zoo3's ExperimentManager writes
     assert zoo.read_run_yaml(path) == {"policy_kwargs": {"activation_fn": "torch.nn.modules.activation.Tanh"}, "shape": [2, 3]}
+    for text in (b"\xff\xfe binary", b"- a list\n", b"!!python/object/apply:collections.OrderedDict {args: [x]}\n"):
+        path.write_bytes(text)
+        with pytest.raises(zoo.ZooUsageError, match=r"config\.yml is not a run file sb3_meta reads"):
+            zoo.read_run_yaml(path)
 
 
 def test_evaluate_a_truncated_model_gets_one_error_line(tmp_path, capsys):

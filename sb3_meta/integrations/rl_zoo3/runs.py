@@ -81,9 +81,9 @@ def read_run_yaml(path: str | Path) -> dict[str, Any]:
         data rl_zoo3 writes
     """
     try:
-        with open(path) as file:
+        with open(path, encoding="utf-8") as file:
             data = yaml.load(file, Loader=RunFileLoader)  # a safe loader (see RunFileLoader)
-    except yaml.YAMLError as error:
+    except (yaml.YAMLError, UnicodeDecodeError) as error:
         raise ZooUsageError(
             f"{path} is not a run file sb3_meta reads (plain YAML only; nothing in it was run): {' '.join(str(error).split())}"
         ) from error
