@@ -575,6 +575,36 @@ def test_mql_checkpoints_hold_their_replay_buffer_and_load_it_again(tmp_path, ca
         assert main(["evaluate", str(run.folder), "--load-checkpoint", "200", "--n-tasks", "1", "--plot", ""]) == 0
 
 
+def test_sigterm_interrupts_once_while_the_zoo_runs_then_the_previous_handler_is_back():
+    from sb3_meta.integrations.rl_zoo3.command import _sigterm_as_interrupt
+
+    received = []
+    previous = signal.signal(signal.SIGTERM, lambda signum, frame: received.append(signum))  # never the default: kill
+    try:
+        with pytest.raises(KeyboardInterrupt), _sigterm_as_interrupt():
+            os.kill(os.getpid(), signal.SIGTERM)  # the first one stops training, as Ctrl-C does ...
+            time.sleep(5)  # (the handler runs at once; this sleep is cut short)
+        second_interrupted = False
+        with pytest.raises(KeyboardInterrupt), _sigterm_as_interrupt():
+            try:
+                os.kill(os.getpid(), signal.SIGTERM)
+                time.sleep(5)
+            except KeyboardInterrupt:
+                try:
+                    os.kill(os.getpid(), signal.SIGTERM)  # ... a second one does not cut the save short
+                    time.sleep(0.1)
+                except KeyboardInterrupt:
+                    second_interrupted = True
+                raise
+        assert received == [] and not second_interrupted
+        os.kill(os.getpid(), signal.SIGTERM)  # after the run: the previous handler again
+        time.sleep(0.1)
+        assert received == [signal.SIGTERM]
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+@pytest.mark.slow
 def test_sigterm_stops_a_zoo_run_and_saves_it_as_ctrl_c_does(tmp_path):
     command = zoo_train_command(
         "meta_trpo", tmp_path, extra=["--eval-freq", "-1", "--save-freq", "-1", "-params", *small_params("meta_trpo")]
