@@ -221,7 +221,11 @@ def navigation_section(runs: list[dict[str, Any]]) -> str:
         "python benchmarks/navigation_table4.py evaluate && python benchmarks/report.py navigation",
         "```",
         "",
-        "The first three commands ran for seeds 0, 1 and 2 (`--seed`), two runs at a time.",
+        "The first three commands ran for seeds 0, 1 and 2 (`--seed`), two runs at a time. The plans "
+        "`navigation_maml_released` and `navigation_anil_released` (`benchmarks/plans/`, written before their runs) "
+        "set MAML's *released* point scripts' setting: inner step 0.5 (test-time 0.5, then 0.25), 100 meta-iterations, "
+        "seeds 0-2, run with `python benchmarks/navigation_table4.py train --plan <plan> --seed <k>`; their test-time "
+        "step-size candidates are the plan's.",
         "",
         "2x100 ReLU policy, actions in [-1, 1] scaled by 0.1 (MAML's code), 20 tasks x 20 episodes per meta-iteration "
         "(400 native sub-envs), H=100, inner step 0.1, one inner step in training, KL bound 0.01 (MetaTRPO: CG 10 "
