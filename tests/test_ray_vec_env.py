@@ -211,3 +211,37 @@ def test_zoo_train_with_vec_env_ray_then_evaluate(tmp_path):
     run = next((tmp_path / "meta_trpo").glob("sb3_meta-Navigation2D-v0_*"))
     assert main(["evaluate", str(run), "--n-tasks", "2"]) == 0
     assert main(["train", "--algo", "meta_trpo", "--env", "sb3_meta/Navigation2D-v0", "--ray-workers", "2"]) == 2
+
+
+def test_workers_collect_each_their_own_task_assignment(local_ray):
+    """4 sub-envs, 2 workers, 3 tasks: the workers' blocks run different task patterns ([0, 1] and [2, 0]) with
+    different quotas; a deterministic policy's episodes of every task are those a DummyVecEnv collects."""
+    from sb3_meta import MetaTRPO
+    from sb3_meta.common.collection import PolicyActors, collect_episodes
+
+    th.set_num_threads(1)
+    kwargs = dict(n_envs=4, seed=0, env_kwargs={"max_episode_steps": 15})
+    dummy = make_meta_vec_env("sb3_meta/Navigation2D-v0", vec_env_cls=DummyVecEnv, **kwargs)
+    remote = make_meta_vec_env(
+        "sb3_meta/Navigation2D-v0", vec_env_cls=RayVecEnv, vec_env_kwargs={"num_workers": 2}, **kwargs
+    )  # fmt: skip
+    try:
+        assert remote.venv.worker_envs == [[0, 1], [2, 3]]
+        model = MetaTRPO("MlpPolicy", dummy, meta_batch_size=3, episodes_per_task=3, seed=0, policy_kwargs={"net_arch": [16]})
+        tasks = dummy.sample_tasks(3, seed=1)
+        assert len({repr(task) for task in tasks}) == 3
+        calls = []
+        real = remote.venv.collect_round_on_workers
+        remote.venv.collect_round_on_workers = lambda *args: calls.append(1) or real(*args)
+        local, _ = collect_episodes(dummy, tasks, 3, PolicyActors(model.meta_policies(3), True))
+        on_workers, _ = collect_episodes(remote, tasks, 3, PolicyActors(model.meta_policies(3), True))
+        assert calls == [1]  # one round, collected on the workers
+        assert remote.get_tasks() == [tasks[0], tasks[1], tasks[2], tasks[0]]
+        assert [len(task) for task in on_workers] == [len(task) for task in local] == [3, 3, 3]
+        for task, (ours, theirs) in enumerate(zip(on_workers, local)):
+            for episode, expected in zip(ours, theirs):
+                np.testing.assert_array_equal(episode.observations, expected.observations, err_msg=f"task {task}")
+                np.testing.assert_array_equal(episode.rewards, expected.rewards, err_msg=f"task {task}")
+                np.testing.assert_array_equal(episode.actions, expected.actions, err_msg=f"task {task}")
+    finally:
+        dummy.close(), remote.close()
