@@ -288,6 +288,49 @@ def test_fixed_proximal_coefficient(trained):
     assert trained.proximal_coef is None
 
 
+def _flat_distance(module, reference):
+    """``‖θ − θ_meta‖²`` by hand: the flattened parameters of ``module`` against those of ``reference``."""
+    theta = th.cat([p.detach().flatten() for p in module.parameters()])
+    theta_meta = th.cat([p.detach().flatten() for p in reference.parameters()])
+    return float((theta - theta_meta).pow(2).sum())
+
+
+def test_proximal_term_of_the_adaptation_loss(trained):
+    """A step with λ has the losses of the same step without it plus λ‖θ − θ_meta‖² (θ_meta: the meta-trained model)."""
+    adapted = trained.adapt().model
+    distances = {
+        "critic": _flat_distance(adapted.critic, trained.critic),
+        "actor": _flat_distance(adapted.actor, trained.actor),
+    }
+    assert min(distances.values()) > 0  # the new-task steps moved both away from θ_meta
+    data = trained.replay_buffer.sample(32)
+    weights = th.as_tensor(np.random.default_rng(0).uniform(0.5, 2.0, size=(32, 1)), dtype=th.float32)
+    lam, losses = 0.7, {}
+    for proximal in (lam, 0.0):
+        model = copy.deepcopy(adapted, {id(adapted.env): adapted.env, id(trained.replay_buffer): trained.replay_buffer})
+        for group in model.critic.optimizer.param_groups:
+            group["lr"] = 0.0  # the actor's loss then sees the same critic in both steps
+        model._n_updates = model.policy_delay - 1  # this step updates the actor too
+        th.manual_seed(0)  # the same target-policy noise
+        losses[proximal] = model._gradient_step(data, weights, proximal)
+    (critic, actor), (plain_critic, plain_actor) = losses[lam], losses[0.0]
+    assert critic - plain_critic == pytest.approx(lam * distances["critic"], rel=1e-4)
+    assert actor - plain_actor == pytest.approx(lam * distances["actor"], rel=1e-4)
+
+
+def test_large_proximal_coefficient_keeps_the_adapted_model_near_theta_meta(trained):
+    distances = {}
+    for lam in (0.0, 1000.0):
+        model = copy.copy(trained)  # the module-scoped model stays as it is
+        model.proximal_coef, model.adaptation_meta_steps = lam, 20
+        th.manual_seed(0)
+        adapted = model.adapt().model
+        assert adapted.adaptation_info["proximal_coef"] == lam
+        distances[lam] = {name: _flat_distance(getattr(adapted, name), getattr(trained, name)) for name in ("critic", "actor")}
+    for name in ("critic", "actor"):
+        assert distances[1000.0][name] < 0.5 * distances[0.0][name], (name, distances)
+
+
 def test_evaluate_adaptation_and_callback(trained):
     result = evaluate_adaptation(trained, trained.env, n_tasks=3, adapt_steps=(0, 1), seed=0)
     assert result.returns[0].shape == (3,) and result.returns[1].shape == (3,)
