@@ -17,6 +17,7 @@ import sb3_meta
 import sb3_meta.integrations as integrations
 from sb3_meta.common.buffers import Episode, EpisodeBatch
 from sb3_meta.integrations import MetaWorldAgentAdapter, MetaWorldEvaluation, make_metaworld_test_envs, metaworld_evaluate
+from sb3_meta.integrations.metaworld_agent import _StepRelay
 from sb3_meta.maml import AdaptedPolicy, MetaPPO, MetaTRPO
 from sb3_meta.mql import MQL
 
@@ -116,20 +117,81 @@ def test_metaworld_evaluate_meta_ppo_on_given_envs(test_envs) -> None:
         model.env.close()
 
 
-def test_metaworld_evaluate_scores_mql(test_envs) -> None:
-    """MetaWorld's evaluation depends on the meta-learner contract only: it scores an MQL model too."""
+@pytest.fixture(scope="module")
+def mql_model() -> MQL:
     env = sb3_meta.ML1Env("reach-v3", n_envs=2, seed=0, max_episode_steps=HORIZON)
     model = MQL("MlpPolicy", env, learning_starts=40, batch_size=16, buffer_size=2_000, history_length=3, context_size=4,
                 adaptation_new_steps=2, adaptation_meta_steps=2, policy_kwargs={"net_arch": [16]}, seed=0)  # fmt: skip
-    try:
-        model.learn(100)
-        before = _state(model)
-        result = metaworld_evaluate(model, num_evals=1, evaluation_episodes=1, envs=test_envs)
-        assert (result.adaptation_steps, result.adaptation_episodes) == (1, 1)
-        _assert_well_formed(result, adaptation_steps=1)
-        _assert_unchanged(model, before)
-    finally:
-        env.close()
+    model.learn(100)
+    yield model
+    env.close()
+
+
+def test_metaworld_evaluate_scores_mql(mql_model, test_envs) -> None:
+    """MetaWorld's evaluation depends on the meta-learner contract only: it scores an MQL model too."""
+    before = _state(mql_model)
+    result = metaworld_evaluate(mql_model, num_evals=1, evaluation_episodes=1, envs=test_envs)
+    assert (result.adaptation_steps, result.adaptation_episodes) == (1, 1)
+    _assert_well_formed(result, adaptation_steps=1)
+    _assert_unchanged(mql_model, before)
+
+
+class _ScriptedVectorEnv:
+    """A gymnasium vector env's ``step`` that returns one given result."""
+
+    def __init__(self, result: tuple) -> None:
+        self.result = result
+
+    def step(self, actions: np.ndarray) -> tuple:
+        return self.result
+
+
+def _drive_with_context(agent: MetaWorldAgentAdapter, policies: list, ends: list[set[int]], rng: np.random.Generator,
+                        adapting: bool) -> None:  # fmt: skip
+    """Step ``agent`` as MetaWorld's evaluation does (episodes of sub-env ``i`` ending after the steps in ``ends[i]``)
+    and check every action against ``policies[i]``'s ``predict``, its history advanced by ``next_state``; the steps
+    reach the agent through the wrapper :func:`metaworld_evaluate` puts around MetaWorld's vector env."""
+    n_envs, total = len(policies), max(max(e) for e in ends)
+    obs = rng.normal(size=(n_envs, OBS_DIM)).astype(np.float32)
+    states = [policy.initial_state(obs[i : i + 1]) for i, policy in enumerate(policies)]
+    for t in range(1, total + 1):
+        if adapting:
+            actions, aux = agent.adapt_action(obs)
+        else:
+            actions, aux = agent.eval_action(obs), {"raw_actions": None}
+        for i, policy in enumerate(policies):
+            expected, _ = policy.predict(obs[i : i + 1], state=states[i], deterministic=True)
+            np.testing.assert_allclose(actions[i], expected[0], rtol=1e-5, atol=1e-6, err_msg=f"step {t}, sub-env {i}")
+        next_obs = rng.normal(size=(n_envs, OBS_DIM)).astype(np.float32)
+        rewards = rng.normal(size=n_envs)
+        dones = np.array([t in e for e in ends])
+        reset_obs = np.where(dones[:, None], rng.normal(size=(n_envs, OBS_DIM)), next_obs).astype(np.float32)
+        final = np.array([next_obs[i] if dones[i] else None for i in range(n_envs)], dtype=object)
+        relay = _StepRelay(
+            _ScriptedVectorEnv((reset_obs, rewards, np.zeros(n_envs, bool), dones, {"final_obs": final})), agent
+        )
+        relay.step(actions)  # as metaworld_evaluate wraps MetaWorld's vector env: the step reaches agent.observe_step
+        if adapting:
+            agent.step(Timestep(obs, actions, rewards, np.zeros(n_envs, bool), dones, aux))
+        for i, policy in enumerate(policies):
+            states[i] = policy.next_state(states[i], actions[i : i + 1], rewards[i : i + 1], next_obs[i : i + 1])
+            if dones[i]:
+                states[i] = policy.initial_state(reset_obs[i : i + 1])
+        obs = reset_obs
+
+
+def test_adapter_feeds_mqls_context_as_context_policy_does(mql_model) -> None:
+    """The adapter's MQL actions, before and after adapting, are ``ContextPolicy.predict``'s on the same transitions,
+    the history window advanced by ``next_state`` and restarted where an episode ended."""
+    rng = np.random.default_rng(0)
+    agent = MetaWorldAgentAdapter(mql_model, deterministic=True)
+    agent.init()
+    meta = [mql_model.meta_policies(1).predictor(0)] * 2
+    _drive_with_context(agent, meta, [{3, 7}, {5, 7}], rng, adapting=True)
+    agent.adapt()
+    adapted = [agent.adapted_policy(i) for i in range(2)]
+    assert all(policy.model is not mql_model and policy.model.is_adapted for policy in adapted)
+    _drive_with_context(agent, adapted, [{4, 6}, {6}], rng, adapting=False)
 
 
 # ---- the adapter's protocol methods, on scripted timesteps
