@@ -6,7 +6,8 @@ import torch as th
 
 import sb3_meta
 from sb3_meta import GoalTask, MetaPPO, MetaTRPO, evaluate_adaptation
-from sb3_meta.common.buffers import collect_episodes
+from sb3_meta.common.buffers import Episode, EpisodeBatch, collect_episodes
+from sb3_meta.common.maml.functional import policy_gradient_surrogate, stack_parameters
 
 TINY = {"net_arch": [8]}
 
@@ -140,3 +141,83 @@ def test_unhashable_tasks_get_a_clear_error():
     env = sb3_meta.Navigation2DEnv(n_envs=2, seed=0)
     with pytest.raises(TypeError, match=r"cannot be hashed.*frozen dataclass"):
         env.set_tasks({"goal": (0.1, 0.2)})
+
+
+def _fixed_rounds(n_rounds: int, n_tasks: int = 2, seed: int = 0) -> list[list[list[Episode]]]:
+    """``rounds[k][task]``: two made-up Navigation2D episodes of different lengths per task and round."""
+    rng = np.random.default_rng(seed)
+    rounds = []
+    for _ in range(n_rounds):
+        rounds.append([])
+        for _ in range(n_tasks):
+            lengths = rng.integers(3, 8, size=2)
+            rounds[-1].append(
+                [
+                    Episode(
+                        rng.uniform(-0.5, 0.5, (n, 2)).astype(np.float32),
+                        rng.normal(size=(n, 2)).astype(np.float32),
+                        -rng.uniform(0, 1, n).astype(np.float32),
+                        False,
+                    )
+                    for n in lengths
+                ]
+            )
+    return rounds
+
+
+def _explicit_steps(model, rounds, step_sizes):
+    """Plain SGD steps from θ, ``θ ← θ − step_sizes[k][name] ∇ Σᵢ −mean(log π_θᵢ(a|s) Âᵢ)`` on round ``k``'s episodes."""
+    functional = model.functional
+    adapted, shared = functional.split(functional.parameters())
+    shared = {name: value.detach() for name, value in shared.items()}
+    current = stack_parameters({name: value.detach() for name, value in adapted.items()}, len(rounds[0]))
+    for episodes, sizes in zip(rounds, step_sizes):
+        batch = EpisodeBatch.from_episodes(episodes, model.device).compute_advantages(
+            model.gamma, model.gae_lambda, model.normalize_advantage, model.baseline_reg
+        )
+        current = {name: value.detach().requires_grad_(True) for name, value in current.items()}
+        dist = functional.distribution_params(current, shared, batch.flat_observations())
+        log_prob = functional.log_prob(dist, batch.flat_actions())
+        loss = policy_gradient_surrogate(log_prob, batch.flat(batch.advantages), batch.flat(batch.mask)).sum()
+        grads = th.autograd.grad(loss, list(current.values()))
+        current = {name: value - sizes[name] * grad for (name, value), grad in zip(current.items(), grads)}
+    return {name: value.detach() for name, value in current.items()}
+
+
+def _assert_steps(model, rounds, sizes_per_step, inner_lr=None, not_sizes=None):
+    """``adapt_to_episodes(rounds)`` is the explicit chain at ``sizes_per_step`` (and not at ``not_sizes``)."""
+    adapted = model.adapt_to_episodes(rounds, inner_lr=inner_lr).adapted
+    names = model.functional.adapted_names
+    as_dicts = [size if isinstance(size, dict) else {name: size for name in names} for size in sizes_per_step]
+    expected = _explicit_steps(model, rounds, as_dicts)
+    assert adapted.keys() == expected.keys()
+    for name in expected:
+        th.testing.assert_close(adapted[name], expected[name], msg=lambda text, name=name: f"{name}: {text}")
+    if not_sizes is not None:
+        other = _explicit_steps(model, rounds, [{name: size for name in names} for size in not_sizes])
+        assert any(not th.allclose(adapted[name], other[name]) for name in names)
+
+
+@pytest.mark.parametrize("algo", [MetaTRPO, MetaPPO])
+def test_adapt_to_episodes_steps_at_alpha_then_half_alpha(algo):
+    model = make_model(algo, inner_lr=0.3)
+    _assert_steps(model, _fixed_rounds(2), [0.3, 0.15], not_sizes=[0.3, 0.3])
+    _assert_steps(model, _fixed_rounds(1, seed=1), [0.3])
+
+
+def test_adapt_to_episodes_with_test_inner_lr_and_a_calls_own_step_sizes():
+    model = make_model(inner_lr=0.3, test_inner_lr=[0.2, 0.05])
+    rounds = _fixed_rounds(3)
+    _assert_steps(model, rounds, [0.2, 0.05, 0.05], not_sizes=[0.3, 0.15, 0.15])
+    _assert_steps(model, rounds[:2], [0.4, 0.1], inner_lr=[0.4, 0.1], not_sizes=[0.2, 0.05])
+
+
+def test_adapt_to_episodes_with_learned_step_sizes():
+    model = make_model(inner_lr=0.1, inner_steps=2, learn_inner_lr=True)
+    names = model.inner_step_sizes.names
+    learned = np.array([[0.02 + 0.03 * i for i in range(len(names))], [0.2 - 0.02 * i for i in range(len(names))]])
+    with th.no_grad():
+        model.inner_step_sizes.log_lrs.copy_(th.as_tensor(np.log(learned)))
+    per_step = [{name: float(learned[k, i]) for i, name in enumerate(names)} for k in range(2)]
+    # a third step reuses the last learned sizes, not halved
+    _assert_steps(model, _fixed_rounds(3), [*per_step, per_step[1]], not_sizes=[0.1, 0.1, 0.05])
