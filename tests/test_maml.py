@@ -128,7 +128,7 @@ def test_learned_inner_lr_gets_gradients_and_survives_save_load(tmp_path):
 
 @pytest.mark.parametrize("algo", [MetaTRPO, MetaPPO])
 def test_save_load_identical_predict_and_adaptation(algo, tmp_path):
-    model = tiny_model(algo, adapt_layers="head")
+    model = tiny_model(algo, adapt_layers="head", inner_lr=0.23)
     model.learn(1)
     model.save(tmp_path / "model.zip")
     loaded = algo.load(tmp_path / "model.zip", env=model.env)
@@ -142,7 +142,8 @@ def test_save_load_identical_predict_and_adaptation(algo, tmp_path):
     np.testing.assert_allclose(
         adapted.predict(obs, deterministic=True)[0], adapted_loaded.predict(obs, deterministic=True)[0], atol=1e-6
     )
-    assert loaded.adapt_layers == model.adapt_layers == "head" and loaded.inner_lr == model.inner_lr
+    assert loaded.adapt_layers == "head" and loaded.inner_lr == 0.23  # not the defaults ("all", 0.1)
+    assert loaded.describe_step_sizes(2) == pytest.approx([0.23, 0.115])
 
 
 def test_adapt_leaves_meta_parameters_untouched():

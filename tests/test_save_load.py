@@ -4,6 +4,7 @@ test_deterministic.py, for MetaTRPO, ANIL, MetaPPO and MQL)."""
 from __future__ import annotations
 
 import io
+from typing import Any
 
 import numpy as np
 import pytest
@@ -83,3 +84,101 @@ def test_adaptation_changes_the_policy_but_not_the_meta_parameters(algo_name, ti
     assert not np.allclose(adapted, meta)
     after = model.policy.state_dict()
     assert all(th.equal(before[k], after[k]) for k in before)
+
+
+def _non_default_arguments(tmp_path) -> dict[type, dict[str, Any]]:
+    """A non-default value for every constructor argument (MQL: every argument TD3 does not have)."""
+    from sb3_meta import MQL, MetaPPO, MetaTRPO
+
+    maml = {
+        "learning_rate": 3e-4,
+        "meta_batch_size": 3,
+        "episodes_per_task": 2,
+        "inner_lr": 0.37,
+        "inner_steps": 2,
+        "adapt_layers": "head",
+        "first_order": True,
+        "learn_inner_lr": True,
+        "inner_loss_weights": [1.0, 3.0],
+        "test_inner_lr": [0.21, 0.07],
+        "gamma": 0.95,
+        "gae_lambda": 0.9,
+        "normalize_advantage": False,
+        "baseline_reg": 1e-3,
+        "sample_without_replacement": True,
+        "update_threads": 2,
+        "n_envs": 3,
+        "tensorboard_log": str(tmp_path / "tb"),
+        "policy_kwargs": {"net_arch": [7]},
+        "verbose": 1,
+        "seed": 11,
+    }
+    trpo = {"target_kl": 0.02, "cg_max_steps": 7, "cg_damping": 1e-3, "line_search_shrinking_factor": 0.6,
+            "line_search_max_iter": 9, "hvp_subsample": 0.5}  # fmt: skip
+    ppo = {"n_epochs": 3, "clip_range": 0.3, "kl_coef": 0.05, "target_kl": 0.03, "max_grad_norm": 0.9}
+    mql = {
+        "history_length": 6,
+        "context_size": 5,
+        "use_context": False,
+        "adaptation": False,
+        "episodes_per_task": 3,
+        "adaptation_new_steps": 7,
+        "adaptation_meta_steps": 8,
+        "adaptation_batch_multiplier": 3,
+        "adaptation_learning_rate": 5e-4,
+        "beta_clip": 0.8,
+        "propensity_reg": 0.02,
+        "propensity_max_iter": 17,
+        "propensity_train_samples": 33,
+        "propensity_use_observations": True,
+        "proximal_coef": 0.25,
+        "normalize_beta": True,
+        "n_envs": 3,
+    }
+    return {MetaTRPO: {**maml, **trpo}, MetaPPO: {**maml, **ppo}, MQL: mql}
+
+
+#: arguments that are not settings of the model (or are checked elsewhere)
+_NOT_SETTINGS = {"self", "policy", "env", "device", "_init_setup_model", "adapt"}
+#: what the model keeps of an argument where it is not the argument itself
+_STORED = {"inner_loss_weights": [0.25, 0.75]}
+
+
+@pytest.mark.parametrize("algo_name", ["meta_trpo", "meta_ppo", "mql"])
+def test_every_constructor_argument_survives_save_load(algo_name, tmp_path) -> None:
+    import inspect
+
+    from stable_baselines3 import TD3
+
+    import sb3_meta
+
+    algo = TINY[algo_name][0]
+    arguments = _non_default_arguments(tmp_path)[algo]
+    signature = inspect.signature(algo.__init__).parameters
+    expected_names = set(signature) - _NOT_SETTINGS
+    if algo_name == "mql":
+        expected_names -= set(inspect.signature(TD3.__init__).parameters)
+    assert set(arguments) == expected_names, "every constructor argument gets a non-default value here"
+    for name, value in arguments.items():
+        assert value != signature[name].default, name
+    env = sb3_meta.Navigation2DEnv(n_envs=3, seed=0, max_episode_steps=10)
+    small = {"buffer_size": 500, "policy_kwargs": {"net_arch": [16]}} if algo_name == "mql" else {}
+    model = algo("MlpPolicy", env, **small, **arguments)
+    model.save(tmp_path / "model.zip")
+    loaded = algo.load(tmp_path / "model.zip")
+    for name, value in arguments.items():
+        expected = _STORED.get(name, value)
+        assert getattr(model, name) == expected, name
+        assert getattr(loaded, name) == expected, name
+    if algo_name != "mql":  # the settings rebuild what they configure
+        assert (
+            loaded.functional.adapted_names
+            == model.functional.adapted_names
+            != sb3_meta.MetaTRPO("MlpPolicy", env).functional.adapted_names
+        )
+        assert loaded.inner_step_sizes.log_lrs.shape == (2, len(model.functional.adapted_names))
+        assert loaded.inner_step_sizes.log_lrs.requires_grad
+        th.testing.assert_close(loaded.inner_step_sizes.log_lrs.exp(), th.full((2, len(model.functional.adapted_names)), 0.37))
+        assert loaded.describe_step_sizes(3) == pytest.approx([0.21, 0.07, 0.07])
+    else:
+        assert model.actor.context_encoder is None and loaded.actor.context_encoder is None  # use_context=False
