@@ -47,12 +47,35 @@ def test_the_family_is_a_gymnasium_id_and_a_constructor():
     assert not set(train) & set(test) and all(-1 <= task.goal[0] <= 1 for task in train + test)
 
 
+def assert_what_the_family_allows(result, horizon: int = 20, step_size: float = 0.1) -> None:
+    """Every task's mean return, length and success rate are ones the family's dynamics allow for that task's goal.
+
+    The point starts at 0 and moves at most ``step_size`` a step, so an episode of goal ``g`` lasts at least
+    ``m = ceil((|g| - 0.05) / step_size)`` steps when it ends at the goal (success, the only early end) and
+    ``horizon`` otherwise; its distance after step ``t`` is at least ``|g| - step_size t`` and at most
+    ``|g| + step_size t``. Success rate ``s`` bounds the mean length between ``s m + (1 - s) horizon`` and
+    ``horizon - s``.
+    """
+    for k in result.adapt_steps:
+        for task, episode_return, length, success in zip(
+            result.tasks, result.returns[k], result.lengths[k], result.success[k]
+        ):
+            goal = abs(task.goal[0])
+            shortest = max(1, int(np.ceil(round((goal - 0.05) / step_size, 6))))
+            steps = np.arange(1, horizon + 1)
+            highest = -np.clip(goal - step_size * steps[:shortest], 0, None).sum()
+            lowest = -(goal + step_size * steps).sum()
+            where = f"step {k}, goal {task.goal[0]:.3f}: return {episode_return:.3f}, length {length}, success {success}"
+            assert lowest - 1e-4 <= episode_return <= highest + 1e-4, where
+            assert success * shortest + (1 - success) * horizon - 1e-4 <= length <= horizon - success + 1e-4, where
+
+
 def test_meta_trpo_trains_and_adapts():
     namespace = run_block(1)
     model, result = namespace["model"], namespace["result"]
     assert model.num_timesteps >= 5 * 4 * 2 * 20  # at least the pre-adaptation episodes of 5 iterations
     assert result.returns[0].shape == result.returns[1].shape == (4,)
-    assert np.all(np.isfinite(result.returns[1])) and np.all(result.returns[1] <= 0)
+    assert_what_the_family_allows(result)
 
 
 def test_mql_trains_and_adapts():
@@ -60,7 +83,7 @@ def test_mql_trains_and_adapts():
     model, result = namespace["model"], namespace["result"]
     assert model.num_timesteps >= 600
     assert result.returns[0].shape == result.returns[1].shape == (4,)
-    assert np.all(np.isfinite(result.returns[1])) and np.all(result.returns[1] <= 0)
+    assert_what_the_family_allows(result)
 
 
 def test_the_zoo_trains_the_family_from_the_guides_yaml(tmp_path, monkeypatch, capsys):
