@@ -114,21 +114,33 @@ def _load(kind, path):
 SAVE_PATHS = [("maml", "model.zip"), ("mql", "model.zip"), ("buffer", "buffer.pkl"), ("loss", "loss.pt"), ("vecnorm", "v.pkl")]
 
 
+def _temporaries(folder, name):
+    """The atomic writer's temporary files of ``name`` in ``folder`` (one exists while a save is under way)."""
+    return [entry.name for entry in os.scandir(folder) if entry.name.startswith(f".{name}.") and entry.name.endswith(".tmp")]
+
+
 @pytest.mark.parametrize(("kind", "name"), SAVE_PATHS)
 def test_sigkill_during_save_leaves_a_loadable_file(kind, name, tmp_path):
     path = tmp_path / name
-    process = subprocess.Popen(
-        [sys.executable, "-c", _SAVER, kind, str(path), "100000"], stdout=subprocess.PIPE, text=True, env=_one_thread()
-    )
-    try:
-        assert process.stdout is not None and process.stdout.readline().strip() == "saved"
-        time.sleep(0.3)  # it now saves in a loop: the kill lands during a save
-    finally:
-        process.send_signal(signal.SIGKILL)
-        process.wait(timeout=60)
+    for _ in range(5):  # a kill that lands between two saves (no temporary left behind) is tried again
+        process = subprocess.Popen(
+            [sys.executable, "-c", _SAVER, kind, str(path), "100000"], stdout=subprocess.PIPE, text=True, env=_one_thread()
+        )
+        try:
+            assert process.stdout is not None and process.stdout.readline().strip() == "saved"
+            deadline = time.monotonic() + 20
+            while not _temporaries(tmp_path, name) and time.monotonic() < deadline:
+                time.sleep(0.0005)  # it now saves in a loop: wait until a save has started
+            started = bool(_temporaries(tmp_path, name))
+        finally:
+            process.send_signal(signal.SIGKILL)
+            process.wait(timeout=60)
+        assert started, f"no save to a temporary file within 20 s: {sorted(p.name for p in tmp_path.iterdir())}"
+        if _temporaries(tmp_path, name):
+            break
+    assert len(_temporaries(tmp_path, name)) == 1, "the kill landed during a save (its temporary is left behind)"
     _load(kind, path)  # whole: the previous version
-    leftovers = [p.name for p in tmp_path.iterdir() if p.name != name]
-    assert all(p.endswith(".tmp") for p in leftovers)  # a killed writer may leave its own temporary, never a bad target
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name != name) == _temporaries(tmp_path, name)
 
 
 def test_two_processes_saving_to_one_path(tmp_path):
