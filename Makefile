@@ -24,10 +24,15 @@ demo: install
 	$(PY) -m sb3_meta demo
 
 # Ray binds the machine's interface address outside a private network namespace: its tests run in one
-# (loopback only), after removing a stale cluster file a killed run may have left.
+# (loopback only), after removing a stale cluster file a killed run may have left. Where no namespace can be
+# made, a warning on stderr counts the Ray tests that did not run, and with CI=true (.ci/run sets it) that fails.
 RAY_NETNS = if unshare -n true 2>/dev/null; then \
 	  unshare -n bash -c 'ip link set lo up; rm -f /tmp/ray/ray_current_cluster; $(PY) -m pytest -m "ray and not slow" -p no:xdist -q'; \
-	else echo "Ray tests skipped: no private network namespace here (unshare -n needs root or user namespaces)"; fi
+	else \
+	  n=$$($(PY) -m pytest -m "ray and not slow" -p no:xdist -q --collect-only 2>/dev/null | grep -c '::'); \
+	  echo "WARNING: $$n Ray tests were NOT run: no private network namespace here (unshare -n needs root or user namespaces)." >&2; \
+	  if [ "$${CI:-}" = true ]; then echo "error: CI=true needs the Ray tests (CI=false runs the rest without them)." >&2; exit 1; fi; \
+	fi
 
 test: install
 	$(PY) -m pytest -m "not slow and not ray" -n 2 -q
