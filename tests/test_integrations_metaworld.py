@@ -16,6 +16,7 @@ from metaworld.evaluation import Timestep
 import sb3_meta
 import sb3_meta.integrations as integrations
 from sb3_meta.common.buffers import Episode, EpisodeBatch
+from sb3_meta.common.maml.inner_loop import inner_loop
 from sb3_meta.integrations import MetaWorldAgentAdapter, MetaWorldEvaluation, make_metaworld_test_envs, metaworld_evaluate
 from sb3_meta.maml import AdaptedPolicy, MetaPPO, MetaTRPO
 from sb3_meta.mql import MQL
@@ -175,7 +176,7 @@ def _expected_chain(model, batches_of_episodes: list[list[list[Episode]]]) -> di
     ]
     params = {k: v.detach() for k, v in model.functional.parameters().items()}
     # test-time step sizes: MAML's alpha, then alpha / 2
-    return model.adapt_parameters(params, batches, create_graph=False, step_sizes=model.step_size_schedule())[0][-1]
+    return inner_loop(model.functional, params, batches, model._test_step_sizes(), create_graph=False)[0][-1]
 
 
 def test_adapt_runs_the_models_inner_loop_on_metaworlds_episodes(model) -> None:

@@ -8,6 +8,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 import sb3_meta
 from sb3_meta.common.evaluation import evaluate_adaptation
+from sb3_meta.common.maml.inner_loop import old_distributions
 from sb3_meta.maml import MetaPPO, MetaTRPO
 
 th.set_num_threads(1)
@@ -23,7 +24,7 @@ def tiny_model(algo=MetaTRPO, n_envs=4, horizon=10, **kwargs):
 
 def sampled_batches(model):
     model._env_time = model._collect_time = 0.0
-    return model.sample_adaptation(model.env.sample_tasks(model.meta_batch_size, seed=1))
+    return model._collect_iteration(model.env.sample_tasks(model.meta_batch_size, seed=1))
 
 
 def to_double(model, batches, chain):
@@ -36,7 +37,7 @@ def to_double(model, batches, chain):
 
 
 def meta_objective(model, batches, old_dists):
-    chain, shared = model.adapt_parameters(dict(model.functional.parameters()), batches[:-1], create_graph=True)
+    chain, shared = model._inner_loop(dict(model.functional.parameters()), batches[:-1], create_graph=True)
     return model.outer_objective(chain, shared, batches, old_dists)[0]
 
 
@@ -45,7 +46,7 @@ def test_second_order_meta_gradient_matches_finite_differences(inner_steps):
     model = tiny_model(inner_steps=inner_steps, inner_lr=0.5)
     batches, chain = sampled_batches(model)
     chain = to_double(model, batches, chain)
-    old = model._old_distributions(batches, chain)
+    old = old_distributions(model.functional, batches, chain)
     params = model.meta_parameters()
     gradient = th.autograd.grad(meta_objective(model, batches, old), params)
     rng = np.random.default_rng(0)
@@ -67,7 +68,7 @@ def test_second_order_meta_gradient_matches_finite_differences(inner_steps):
 def test_first_order_differs_from_second_order():
     model = tiny_model(inner_lr=0.5)
     batches, chain = sampled_batches(model)
-    old = model._old_distributions(batches, chain)
+    old = old_distributions(model.functional, batches, chain)
     params = model.meta_parameters()
     second = th.cat([g.reshape(-1) for g in th.autograd.grad(meta_objective(model, batches, old), params)])
     model.first_order = True
@@ -84,9 +85,9 @@ def test_kl_hessian_vector_product_matches_double_backward():
         model.cg_damping = 0.0
         batches, chain = sampled_batches(model)
         chain = to_double(model, batches, chain)
-        old = model._old_distributions(batches, chain)
+        old = old_distributions(model.functional, batches, chain)
         params = model.meta_parameters()
-        new_chain, shared = model.adapt_parameters(dict(model.functional.parameters()), batches[:-1], create_graph=True)
+        new_chain, shared = model._inner_loop(dict(model.functional.parameters()), batches[:-1], create_graph=True)
         _, kl = model.outer_objective(new_chain, shared, batches, old)
         grad_kl = flat_grad(kl, params, create_graph=True, retain_graph=True)
         vector = th.randn_like(grad_kl)
@@ -113,7 +114,7 @@ def test_anil_inner_loop_leaves_the_body_untouched():
 def test_learned_inner_lr_gets_gradients_and_survives_save_load(tmp_path):
     model = tiny_model(learn_inner_lr=True, inner_steps=2)
     batches, chain = sampled_batches(model)
-    old = model._old_distributions(batches, chain)
+    old = old_distributions(model.functional, batches, chain)
     (gradient,) = th.autograd.grad(meta_objective(model, batches, old), [model.inner_step_sizes.log_lrs])
     assert gradient.abs().sum() > 0 and gradient.shape == (2, len(model.functional.adapted_names))
     before = model.inner_step_sizes.log_lrs.detach().clone()

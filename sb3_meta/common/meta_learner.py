@@ -9,16 +9,16 @@ A meta-learner (MetaTRPO, MetaPPO, ANIL, MQL, or your own) implements :class:`Me
 acts with, batched over tasks (:meth:`TaskPolicies.actor`), and what a user predicts with, one task at a
 time (:meth:`TaskPolicies.predictor`, an object with SB3's ``predict``: SB3's ``PolicyPredictor``).
 
-Everything else is written once, here, against that contract: :func:`run_meta_test` (collect with the
-meta-policy, adapt, collect again, ``n_steps`` times; used by
-:func:`~sb3_meta.common.evaluation.evaluate_adaptation` and ``MetaEvalCallback``) and
-:func:`adapt_to_task` (what every learner's ``adapt()`` returns). The MetaWorld adapter drives the same
-two methods from MetaWorld's own evaluation loop.
+:func:`run_meta_test` is the one loop over that contract: collect with the meta-policy, adapt, collect again,
+``n_steps`` times. Every learner's ``adapt()``, :func:`~sb3_meta.common.evaluation.evaluate_adaptation`,
+``MetaEvalCallback`` and MAML's meta-training iterations run it; the MetaWorld adapter drives the same two
+methods from MetaWorld's own evaluation loop.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar, Protocol, runtime_checkable
 
@@ -27,13 +27,12 @@ from stable_baselines3.common.type_aliases import PolicyPredictor
 
 from sb3_meta.common.checks import check_count, check_spaces_match
 from sb3_meta.common.collection import Actor, Episode, PolicyActors, collect_episodes
-from sb3_meta.vec_env.task_vec_env import get_task_vec_env
 
 if TYPE_CHECKING:
     from gymnasium import spaces
     from stable_baselines3.common.vec_env import VecEnv
 
-__all__ = ["ContextPredictor", "MetaLearner", "MetaTestRun", "TaskPolicies", "adapt_to_task", "run_meta_test"]
+__all__ = ["ContextPredictor", "MetaLearner", "MetaTestRun", "Rounds", "TaskPolicies", "run_meta_test"]
 
 #: ``rounds[k][task]``: the episodes of each task collected with the policies after ``k`` adaptation steps.
 Rounds = Sequence[Sequence[Sequence[Episode]]]
@@ -111,10 +110,14 @@ class MetaLearner(Protocol):
 @dataclass
 class MetaTestRun:
     """What :func:`run_meta_test` collected: ``rounds[k][task]`` episodes and ``policies[k]``, the policies after
-    ``k`` adaptation steps (``policies[0]`` is the meta-policy)."""
+    ``k`` adaptation steps (``policies[0]`` is the meta-policy), the seconds spent collecting and in ``env.step``,
+    and whether ``on_step`` stopped the collection (the interrupted round is then missing)."""
 
     rounds: list[list[list[Episode]]]
     policies: list[TaskPolicies]
+    collect_time: float = 0.0
+    env_time: float = 0.0
+    stopped: bool = False
 
 
 def run_meta_test(
@@ -127,6 +130,8 @@ def run_meta_test(
     deterministic: bool | None = None,
     inner_lr: float | Sequence[float] | None = None,
     collect_final: bool = True,
+    on_step: Callable[[np.ndarray, list[dict[str, Any]]], bool] | None = None,
+    adapt: Callable[[Rounds], TaskPolicies] | None = None,
 ) -> MetaTestRun:
     """The meta-test protocol: collect with the meta-policy, adapt on everything collected so far, collect with the
     adapted policies, ``n_steps`` times. All tasks are collected together, batched over ``env``'s sub-envs.
@@ -140,6 +145,10 @@ def run_meta_test(
     :param deterministic: act with the policies' mode (default: the learner's ``collect_deterministic``)
     :param inner_lr: test-time step sizes (MAML-style learners)
     :param collect_final: also collect with the policies after the last step
+    :param on_step: ``on_step(dones, infos)`` after every env step (meta-training counts its timesteps and calls its
+        SB3 callback here); returning False stops the run (``stopped``)
+    :param adapt: ``adapt(rounds)`` gives the policies after ``len(rounds)`` steps (default:
+        ``learner.adapt_to_episodes(rounds, inner_lr=inner_lr)``; meta-training adapts with its training step sizes)
     """
     n_steps = check_count("n_steps", n_steps, minimum=0)
     if len(tasks) == 0:
@@ -152,37 +161,25 @@ def run_meta_test(
     else:
         episodes = learner.episodes_per_task if episodes is None else check_count("episodes", episodes)
     deterministic = learner.collect_deterministic if deterministic is None else deterministic
-    policies = [learner.meta_policies(len(tasks))]
-    rounds: list[list[list[Episode]]] = []
+    if adapt is None:
+
+        def adapt(rounds: Rounds) -> TaskPolicies:
+            return learner.adapt_to_episodes(rounds, inner_lr=inner_lr)
+
+    run = MetaTestRun([], [learner.meta_policies(len(tasks))])
     for step in range(n_steps + 1):
         if step == n_steps and not collect_final:
             break
+        start = time.perf_counter()
         collected = collect_episodes(
-            env, tasks, episodes, PolicyActors(policies[-1], deterministic), batch_timesteps=batch_timesteps
+            env, tasks, episodes, PolicyActors(run.policies[-1], deterministic), on_step, batch_timesteps=batch_timesteps
         )
-        assert collected is not None  # no on_step callback: collection always completes
-        rounds.append(collected[0])
+        run.collect_time += time.perf_counter() - start
+        if collected is None:
+            run.stopped = True
+            break
+        run.rounds.append(collected[0])
+        run.env_time += collected[1]
         if step < n_steps:
-            policies.append(learner.adapt_to_episodes(rounds, inner_lr=inner_lr))
-    return MetaTestRun(rounds, policies)
-
-
-def adapt_to_task(
-    learner: MetaLearner,
-    env: VecEnv,
-    task: Any = None,
-    n_steps: int = 1,
-    episodes: int | None = None,
-    inner_lr: float | Sequence[float] | None = None,
-    deterministic: bool | None = None,
-) -> PolicyPredictor:
-    """Adapt ``learner`` to ``task`` with ``n_steps`` steps of the meta-test protocol; return the adapted policy.
-
-    :param task: the task (default: the current task of ``env``'s first sub-env)
-    :return: the adapted policy, with SB3's ``predict`` (the meta-policy itself when ``n_steps=0``)
-    """
-    task = get_task_vec_env(env).get_tasks()[0] if task is None else task
-    run = run_meta_test(
-        learner, env, [task], n_steps, episodes, deterministic=deterministic, inner_lr=inner_lr, collect_final=False
-    )
-    return run.policies[-1].predictor(0)
+            run.policies.append(adapt(run.rounds))
+    return run

@@ -1,18 +1,8 @@
-"""What MetaTRPO and MetaPPO share: task sampling, batched episode collection, the functional inner loop.
-
-Why ``BaseAlgorithm`` and not SB3's ``OnPolicyAlgorithm``: a meta-iteration is not ``n_steps`` of every
-sub-env into a ``RolloutBuffer`` followed by ``train()``. It is complete episodes of a batch of tasks,
-collected with θ, an inner step, episodes again with each task's adapted parameters, and a meta-update
-over the whole chain; ``OnPolicyAlgorithm`` would leave its buffer, ``n_steps``, ``ent_coef``,
-``vf_coef`` and ``max_grad_norm`` as dummies and its ``learn`` unused (it also logs before it trains).
-So the base is ``BaseAlgorithm`` with SB3's ``_setup_learn``, callbacks, logger, info buffers and
-save/load, and its own :meth:`MetaOnPolicyAlgorithm.learn`, written as SB3's: ``collect`` (here
-:meth:`~MetaOnPolicyAlgorithm._sample_adaptation`), then ``train`` (:meth:`~MetaOnPolicyAlgorithm.meta_update`),
-then log. The model implements :class:`~sb3_meta.common.meta_learner.MetaLearner`.
-"""
+"""What MetaTRPO and MetaPPO share: task sampling, batched episode collection, the inner loop, the meta-test."""
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Sequence
 from typing import Any, ClassVar, TypeVar
@@ -22,42 +12,33 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.utils import safe_mean
 
-from sb3_meta.common.buffers import Episode, EpisodeBatch, collect_episodes
-from sb3_meta.common.checks import check_count, check_number, check_range, check_spaces_match, check_step_sizes
-from sb3_meta.common.collection import PolicyActors
-from sb3_meta.common.maml.functional import (
-    InnerStepSizes,
-    PolicyFunctional,
-    adapted_parameter_names,
-)
-from sb3_meta.common.meta_learner import adapt_to_task
+from sb3_meta.common.buffers import Episode, EpisodeBatch
+from sb3_meta.common.checks import check_count, check_number, check_range, check_step_sizes
+from sb3_meta.common.maml.functional import InnerStepSizes, PolicyFunctional, adapted_parameter_names
+from sb3_meta.common.maml.inner_loop import Params, StepSizeSchedule, inner_loop, mean_step_sizes, meta_test_step_sizes
+from sb3_meta.common.meta_learner import Rounds, run_meta_test
 from sb3_meta.common.save_util import AtomicSaveLoadMixin
 from sb3_meta.common.threads import torch_threads
-from sb3_meta.maml.checks import check_loss_weights, check_observation_space, check_policy, resolve_adapt_layers
-from sb3_meta.maml.inner_loop import InnerLoopMixin, Params, PostAdaptationTerms, StepSizeSchedule
+from sb3_meta.maml.checks import check_adapt_layers, check_loss_weights, check_observation_space, check_policy
 from sb3_meta.maml.policies import AdaptedPolicy, MAMLTaskPolicies, MlpPolicy
-from sb3_meta.vec_env import TaskVecEnv, as_task_vec_env, get_task_vec_env
+from sb3_meta.vec_env import TaskVecEnv, as_task_vec_env, get_task_vec_env, native_vec_env
 
-__all__ = ["AdaptedPolicy", "MetaOnPolicyAlgorithm", "PostAdaptationTerms"]
+__all__ = ["MetaOnPolicyAlgorithm"]
 
 SelfMetaOnPolicyAlgorithm = TypeVar("SelfMetaOnPolicyAlgorithm", bound="MetaOnPolicyAlgorithm")
 
 
-class MetaOnPolicyAlgorithm(InnerLoopMixin, AtomicSaveLoadMixin, BaseAlgorithm):
+class MetaOnPolicyAlgorithm(AtomicSaveLoadMixin, BaseAlgorithm):
     """The base of MAML-style meta-algorithms over SB3 ``ActorCriticPolicy`` policies.
 
-    One meta-iteration samples ``meta_batch_size`` train tasks, collects ``episodes_per_task``
-    complete episodes per task with θ, takes ``inner_steps`` policy-gradient steps (fresh episodes
-    after each), collects post-adaptation episodes and calls :meth:`meta_update`.
-
-    As a :class:`~sb3_meta.common.meta_learner.MetaLearner` it collects its adaptation episodes with sampled
-    actions (``collect_deterministic = False``: the inner policy-gradient step needs them) and takes one inner
-    step per round of episodes.
+    One meta-iteration samples ``meta_batch_size`` train tasks, collects ``episodes_per_task`` complete episodes per
+    task with θ, takes ``inner_steps`` policy-gradient steps (fresh episodes after each), collects post-adaptation
+    episodes and calls :meth:`meta_update`. As a :class:`~sb3_meta.common.meta_learner.MetaLearner` it collects with
+    sampled actions (the inner policy-gradient step needs them) and takes one inner step per round of episodes.
 
     :param policy: the policy (``"MlpPolicy"`` or an ``ActorCriticPolicy`` subclass)
     :param env: a task distribution: a :class:`~sb3_meta.vec_env.TaskVecEnv`, a VecEnv of ``MetaEnv`` s,
@@ -70,31 +51,24 @@ class MetaOnPolicyAlgorithm(InnerLoopMixin, AtomicSaveLoadMixin, BaseAlgorithm):
     :param adapt_layers: ``"all"`` (MAML) or ``"head"`` (ANIL: only the action head and log-std adapt)
     :param first_order: FOMAML (ignore second derivatives through the inner step)
     :param learn_inner_lr: learn one step size per adapted tensor and inner step in the outer loop
-    :param inner_loss_weights: MAML++ multi-step loss: weight of the outer objective after each inner step
-        (default: only the last)
-    :param test_inner_lr: step sizes of test-time adaptation (``adapt``, ``evaluate_adaptation``...), one per
-        inner step, the last one repeating. Default (``None``): the trained step sizes for the first
-        ``inner_steps`` steps, then half the last one, as MAML's evaluation code does (Table 4: α, then α/2);
-        learned step sizes (``learn_inner_lr``) keep their own. Saved with the model.
+    :param inner_loss_weights: MAML++ multi-step loss: the outer objective's weight after each inner step (default: last)
+    :param test_inner_lr: step sizes of test-time adaptation (``adapt``, ``evaluate_adaptation``...), one per step,
+        the last one repeating. ``None``: the trained ones for ``inner_steps`` steps, then half the last one (MAML's
+        evaluation: α, then α/2); learned step sizes (``learn_inner_lr``) are used as learned
     :param gamma: discount factor
     :param gae_lambda: GAE λ over complete episodes (1: Monte-Carlo returns minus the baseline)
     :param normalize_advantage: standardise advantages per task
     :param baseline_reg: ridge coefficient of the linear feature baseline
-    :param sample_without_replacement: draw each meta-batch's train tasks without replacement (a finite
-        train split must then hold at least ``meta_batch_size`` tasks); by default a finite split is
-        sampled without replacement while it is large enough, with replacement otherwise
-    :param update_threads: torch threads of the meta-update only, set and restored around it (``None``: unchanged).
-        Sampling stays at the process's setting (one thread is fastest for its small forwards); on a machine
-        whose cores the sampler leaves idle (a ``RayVecEnv`` elsewhere, or sampling done) the update can use them
-    :param n_envs: sub-environments when ``env`` is an id (default: ``meta_batch_size * episodes_per_task``
-        for natively vectorized families, else 1)
+    :param sample_without_replacement: draw each meta-batch's train tasks without replacement (a finite train split
+        must then hold ``meta_batch_size`` tasks); by default only while a finite split is large enough
+    :param update_threads: torch threads of the meta-update only, set and restored around it (``None``: unchanged)
+    :param n_envs: sub-envs when ``env`` is an id (default: one per episode of an iteration if the family is vectorized)
     :param tensorboard_log: TensorBoard log folder
     :param policy_kwargs: passed to the policy
     :param verbose: 0 silent, 1 info
     :param seed: random seed
     :param device: torch device
     :param _init_setup_model: build the networks at construction
-    :param adapt: deprecated name of ``adapt_layers``
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
@@ -130,28 +104,25 @@ class MetaOnPolicyAlgorithm(InnerLoopMixin, AtomicSaveLoadMixin, BaseAlgorithm):
         seed: int | None = None,
         device: th.device | str = "cpu",
         _init_setup_model: bool = True,
-        adapt: str | None = None,
     ) -> None:
-        adapt_layers = resolve_adapt_layers(adapt_layers, adapt)
-        meta_batch_size = check_count("meta_batch_size", meta_batch_size)
-        episodes_per_task = check_count("episodes_per_task", episodes_per_task)
-        inner_steps = check_count("inner_steps", inner_steps)
-        inner_lr = check_number("inner_lr", inner_lr, positive=True)
+        self.adapt_layers = check_adapt_layers(adapt_layers)
+        self.meta_batch_size = check_count("meta_batch_size", meta_batch_size)
+        self.episodes_per_task = check_count("episodes_per_task", episodes_per_task)
+        self.inner_steps = check_count("inner_steps", inner_steps)
+        self.inner_lr = check_number("inner_lr", inner_lr, positive=True)
         weights = check_loss_weights(inner_loss_weights, inner_steps)
-        test_step_sizes = None if test_inner_lr is None else check_step_sizes("test_inner_lr", test_inner_lr)
-        gamma = check_range("gamma", gamma, 0.0, 1.0)
-        gae_lambda = check_range("gae_lambda", gae_lambda, 0.0, 1.0)
-        baseline_reg = check_number("baseline_reg", baseline_reg, non_negative=True)
-        learning_rate = (
-            learning_rate if callable(learning_rate) else check_number("learning_rate", learning_rate, positive=True)
-        )
-        if n_envs is not None:
-            n_envs = check_count("n_envs", n_envs)
-        if policy_kwargs and "use_sde" in policy_kwargs:
-            raise ValueError("MAML/ANIL do not support gSDE policies (use_sde in policy_kwargs): use a plain Gaussian policy.")
-        check_policy(policy)
+        self.inner_loss_weights = [w / sum(weights) for w in weights]
+        self.test_inner_lr = None if test_inner_lr is None else list(check_step_sizes("test_inner_lr", test_inner_lr))
+        self.gamma = check_range("gamma", gamma, 0.0, 1.0)
+        self.gae_lambda = check_range("gae_lambda", gae_lambda, 0.0, 1.0)
+        self.baseline_reg = check_number("baseline_reg", baseline_reg, non_negative=True)
+        if not callable(learning_rate):
+            learning_rate = check_number("learning_rate", learning_rate, positive=True)
+        n_envs = None if n_envs is None else check_count("n_envs", n_envs)
+        check_policy(policy, policy_kwargs)
         if env is not None:  # None only while loading a saved model
-            env = as_task_vec_env(env, n_envs or _default_n_envs(env, meta_batch_size * episodes_per_task), seed)
+            native = isinstance(env, str) and native_vec_env(env) is not None  # one sub-env per episode of an iteration
+            env = as_task_vec_env(env, n_envs or (meta_batch_size * episodes_per_task if native else 1), seed)
             check_observation_space(env.observation_space)
         super().__init__(
             policy,
@@ -167,33 +138,19 @@ class MetaOnPolicyAlgorithm(InnerLoopMixin, AtomicSaveLoadMixin, BaseAlgorithm):
             use_sde=False,
             supported_action_spaces=(spaces.Box, spaces.Discrete),
         )
-        self.gamma = gamma
-        self.gae_lambda = gae_lambda
-        self.meta_batch_size = meta_batch_size
-        self.episodes_per_task = episodes_per_task
-        self.inner_lr = inner_lr
-        self.inner_steps = inner_steps
-        self.adapt_layers = adapt_layers
         self.first_order = first_order
         self.learn_inner_lr = learn_inner_lr
-        self.inner_loss_weights = [w / sum(weights) for w in weights]
-        self.test_inner_lr = None if test_step_sizes is None else list(test_step_sizes)
         self.normalize_advantage = normalize_advantage
-        self.baseline_reg = baseline_reg
         self.sample_without_replacement = sample_without_replacement
         self.update_threads = None if update_threads is None else check_count("update_threads", update_threads)
         self._env_time = self._collect_time = 0.0
         self._skipped_updates = 0
-        if self.env is not None and sample_without_replacement:
-            # fails early if the split is too small
+        if self.env is not None and sample_without_replacement:  # fails early if the split is too small
             get_task_vec_env(self.env).sample_tasks(meta_batch_size, split="train", replace=False)
         if _init_setup_model:
             self._setup_model()
 
-    # Set-up
     def _setup_model(self) -> None:
-        if "adapt_mode" in self.__dict__:  # a model saved before adapt_layers had its name
-            self.adapt_layers = self.__dict__.pop("adapt_mode")
         self._setup_lr_schedule()
         self.set_random_seed(self.seed)
         self.policy = self.policy_class(  # type: ignore[assignment]
@@ -213,179 +170,80 @@ class MetaOnPolicyAlgorithm(InnerLoopMixin, AtomicSaveLoadMixin, BaseAlgorithm):
     def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
         super().set_env(as_task_vec_env(env, None, self.seed), force_reset)
 
-    @classmethod
-    def load(cls, path: Any, env: GymEnv | None = None, device: th.device | str = "auto", **kwargs: Any) -> Any:  # type: ignore[override]
-        """SB3's ``load``; the deprecated ``adapt=`` keyword is mapped to ``adapt_layers`` (it would shadow ``adapt()``)."""
-        if "adapt" in kwargs:
-            kwargs["adapt_layers"] = resolve_adapt_layers("all", kwargs.pop("adapt"))
-        return super().load(path, env=env, device=device, **kwargs)
-
     def meta_parameters(self) -> list[th.Tensor]:
         """The tensors the outer loop updates: the actor's parameters (and learned step sizes)."""
-        params = list(self.functional.parameters().values())
-        if self.learn_inner_lr:
-            params.append(self.inner_step_sizes.log_lrs)
-        return params
+        learned_step_sizes = [self.inner_step_sizes.log_lrs] if self.learn_inner_lr else []
+        return [*self.functional.parameters().values(), *learned_step_sizes]
 
-    # Collection
-    def _clip_actions(self, actions: np.ndarray) -> np.ndarray:
-        if isinstance(self.action_space, spaces.Box):
-            return np.clip(actions, self.action_space.low, self.action_space.high)
-        return actions
+    def _inner_loop(
+        self, theta: Params, batches: list[EpisodeBatch], create_graph: bool = True
+    ) -> tuple[list[Params], Params]:
+        """The inner loop at the training step sizes (:func:`~sb3_meta.common.maml.inner_loop.inner_loop`) from ``theta``."""
+        return inner_loop(self.functional, theta, batches, self.inner_step_sizes.step_sizes, self.first_order, create_graph)
 
-    def collect_episodes(
-        self,
-        env: VecEnv,
-        tasks: Sequence[Any],
-        adapted: Params | None,
-        n_episodes: int | None,
-        callback: BaseCallback | None = None,
-        deterministic: bool = False,
-        batch_timesteps: int | None = None,
-    ) -> EpisodeBatch | None:
-        """Collect ``n_episodes`` complete episodes of each task, task i acting with ``adapted[.][i]``.
+    def _test_step_sizes(self, inner_lr: float | Sequence[float] | None = None) -> StepSizeSchedule:
+        """The step sizes of test-time adaptation: ``inner_lr``, else as ``test_inner_lr`` says."""
+        schedule = self.test_inner_lr if inner_lr is None else check_step_sizes("inner_lr", inner_lr)
+        return meta_test_step_sizes(self.inner_step_sizes, self.inner_steps, self.learn_inner_lr, schedule)
 
-        Sub-envs are shared out among the tasks as :func:`~sb3_meta.common.buffers.collect_episodes` does;
-        the policy forward is batched over all sub-envs at every step.
-        Counts every env step in ``num_timesteps`` when ``callback`` is given (training).
+    def describe_step_sizes(self, n_steps: int, inner_lr: float | Sequence[float] | None = None) -> list[float]:
+        """The step size of each of ``n_steps`` test-time steps (the mean over tensors for learned ones)."""
+        return mean_step_sizes(self._test_step_sizes(inner_lr), n_steps)
 
-        :param env: a TaskVecEnv
-        :param tasks: the tasks
-        :param adapted: stacked adapted parameters (leading dimension ``len(tasks)``), ``None`` for θ itself
-        :param n_episodes: complete episodes per task (``None`` with ``batch_timesteps``)
-        :param callback: SB3 callback, called at every step; returning False stops collection (returns None)
-        :param deterministic: act with the distribution's mode
-        :param batch_timesteps: collect this many timesteps per task instead (MAML's sampler, see
-            :func:`~sb3_meta.common.buffers.collect_episodes`)
-        :return: the episodes as an :class:`EpisodeBatch`
-        """
-        policies = MAMLTaskPolicies(self, adapted, len(tasks))
+    def _collect_iteration(
+        self, tasks: Sequence[Any], callback: BaseCallback | None = None
+    ) -> tuple[list[EpisodeBatch], list[Params]] | None:
+        """One meta-iteration's :func:`~sb3_meta.common.meta_learner.run_meta_test` at the training step sizes: the batches
+        (batch k collected after k steps) and the adapted parameters after each step; ``None`` if ``callback`` stopped it."""
+        theta = {k: v.detach() for k, v in self.functional.parameters().items()}
+        batches: list[EpisodeBatch] = []
+        chain: list[Params] = []
 
         def on_step(dones: np.ndarray, infos: list[dict[str, Any]]) -> bool:
             assert callback is not None
             self.num_timesteps += len(dones)  # one per sub-env; a whole round at once when a RayVecEnv collected it
             callback.update_locals(locals())
-            if not callback.on_step():
-                return False
-            self._update_info_buffer(infos, dones)
-            return True
+            if keep_going := callback.on_step():
+                self._update_info_buffer(infos, dones)
+            return keep_going
 
-        start_time = time.perf_counter()
-        collected = collect_episodes(
-            env,
-            tasks,
-            n_episodes,
-            PolicyActors(policies, deterministic),
-            on_step if callback is not None else None,
-            batch_timesteps=batch_timesteps,
-        )
-        if collected is None:
+        def adapt(rounds: Rounds) -> MAMLTaskPolicies:
+            batches.extend(self.episode_batch(episodes) for episodes in rounds[len(batches) :])
+            chain.append(self._inner_loop(theta, batches, create_graph=False)[0][-1])
+            return MAMLTaskPolicies(self, chain[-1])
+
+        run = run_meta_test(self, self.env, tasks, self.inner_steps, on_step=on_step if callback else None, adapt=adapt)
+        self._collect_time, self._env_time = run.collect_time, run.env_time
+        if run.stopped:
             return None
-        episodes, env_time = collected
-        self._env_time += env_time
-        self._collect_time += time.perf_counter() - start_time
-        return self.episode_batch(episodes)
+        batches.extend(self.episode_batch(episodes) for episodes in run.rounds[len(batches) :])
+        return batches, chain
 
     def episode_batch(self, episodes: Sequence[Sequence[Episode]]) -> EpisodeBatch:
         """Pack ``episodes[task][episode]`` (collected here or elsewhere) and compute advantages with this model's settings."""
         batch = EpisodeBatch.from_episodes(episodes, self.device)
         return batch.compute_advantages(self.gamma, self.gae_lambda, self.normalize_advantage, self.baseline_reg)
 
-    # The MetaLearner contract (sb3_meta.common.meta_learner)
     def meta_policies(self, n_tasks: int) -> MAMLTaskPolicies:
         """θ for ``n_tasks`` tasks."""
         return MAMLTaskPolicies(self, None, check_count("n_tasks", n_tasks))
 
-    def adapt_to_episodes(
-        self, rounds: Sequence[Sequence[Sequence[Episode]]], inner_lr: float | Sequence[float] | None = None
-    ) -> MAMLTaskPolicies:
+    def adapt_to_episodes(self, rounds: Rounds, inner_lr: float | Sequence[float] | None = None) -> MAMLTaskPolicies:
         """One inner step per round of episodes (``rounds[k][task]``, collected after ``k`` steps), from θ.
 
-        :param inner_lr: test-time step sizes (default ``test_inner_lr``, see :meth:`step_size_schedule`)
+        :param inner_lr: test-time step sizes (default ``test_inner_lr``, see :meth:`describe_step_sizes`)
         """
         if len(rounds) == 0:
             raise ValueError("adapt_to_episodes needs at least one round of episodes.")
         params = {k: v.detach() for k, v in self.functional.parameters().items()}
         batches = [self.episode_batch(round_episodes) for round_episodes in rounds]
-        chain, _ = self.adapt_parameters(params, batches, create_graph=False, step_sizes=self.step_size_schedule(inner_lr))
+        chain, _ = inner_loop(self.functional, params, batches, self._test_step_sizes(inner_lr), self.first_order, False)
         return MAMLTaskPolicies(self, chain[-1])
 
     def check_meta_test(self, batch_timesteps: int | None, inner_lr: float | Sequence[float] | None) -> None:
         if inner_lr is not None:
             check_step_sizes("inner_lr", inner_lr)
 
-    def sample_adaptation(
-        self,
-        tasks: Sequence[Any],
-        n_steps: int | None = None,
-        callback: BaseCallback | None = None,
-        env: VecEnv | None = None,
-        episodes: int | None = None,
-        deterministic: bool = False,
-        collect_final: bool = True,
-        inner_lr: float | Sequence[float] | None = None,
-        batch_timesteps: int | None = None,
-    ) -> tuple[list[EpisodeBatch], list[Params]] | None:
-        """Collect episodes with θ, adapt on them, collect again with the adapted parameters, ``n_steps`` times.
-
-        :param tasks: the tasks
-        :param n_steps: inner steps (default ``inner_steps``)
-        :param callback: SB3 callback (training only: counts timesteps)
-        :param env: the TaskVecEnv to collect on (default: the training env)
-        :param episodes: episodes per task and step (default ``episodes_per_task``)
-        :param deterministic: act with the distribution's mode
-        :param collect_final: also collect episodes with the parameters after the last step
-        :param inner_lr: test-time step sizes, see :meth:`step_size_schedule`
-        :param batch_timesteps: collect this many timesteps per task and step instead of ``episodes``
-            episodes (MAML's Table 4 protocol)
-        :return: the batches (batch k collected with the parameters after k steps) and the stacked
-            parameters after each step (detached); ``None`` if the callback stopped training
-        """
-        n_steps = self.inner_steps if n_steps is None else check_count("n_steps", n_steps, minimum=0)
-        return self._sample_adaptation(
-            tasks, n_steps, self.step_size_schedule(inner_lr), callback, env, episodes, deterministic, collect_final,
-            batch_timesteps,
-        )  # fmt: skip
-
-    def _sample_adaptation(
-        self,
-        tasks: Sequence[Any],
-        n_steps: int,
-        step_sizes: StepSizeSchedule,
-        callback: BaseCallback | None = None,
-        env: VecEnv | None = None,
-        episodes: int | None = None,
-        deterministic: bool = False,
-        collect_final: bool = True,
-        batch_timesteps: int | None = None,
-    ) -> tuple[list[EpisodeBatch], list[Params]] | None:
-        if len(tasks) == 0:
-            raise ValueError("sample_adaptation needs at least one task, got none.")
-        env = env or self.env
-        if env is not self.env:
-            check_spaces_match(env, self)
-        if batch_timesteps is not None:
-            batch_timesteps = check_count("batch_timesteps", batch_timesteps)
-            episodes = None
-        else:
-            episodes = self.episodes_per_task if episodes is None else check_count("episodes", episodes)
-        params = {k: v.detach() for k, v in self.functional.parameters().items()}
-        batches: list[EpisodeBatch] = []
-        chain: list[Params] = []
-        adapted = None
-        for step in range(n_steps + 1):
-            if step == n_steps and not collect_final:
-                break
-            batch = self.collect_episodes(env, tasks, adapted, episodes, callback, deterministic, batch_timesteps)
-            if batch is None:
-                return None
-            batches.append(batch)
-            if step < n_steps:
-                adapted = self.adapt_parameters(params, batches, create_graph=False, step_sizes=step_sizes)[0][-1]
-                chain.append(adapted)
-        return batches, chain
-
-    # Training loop
     def meta_update(self, batches: list[EpisodeBatch], chain: list[Params]) -> None:
         """Update θ from the episodes of one meta-iteration (implemented by MetaTRPO / MetaPPO)."""
         raise NotImplementedError
@@ -403,22 +261,16 @@ class MetaOnPolicyAlgorithm(InnerLoopMixin, AtomicSaveLoadMixin, BaseAlgorithm):
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> SelfMetaOnPolicyAlgorithm:
-        """Meta-train for ``total_timesteps`` env steps (pre- and post-adaptation), in whole meta-iterations.
-
-        ``learn(1)`` runs exactly one meta-iteration; ``learn(0)`` (or less) none, as in SB3.
-        """
+        """Meta-train for ``total_timesteps`` env steps in whole meta-iterations (``learn(1)``: one; ``learn(0)``: none)."""
         iteration = 0
         total_timesteps, callback = self._setup_learn(
             total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
         )
         callback.on_training_start(locals(), globals())
         while self.num_timesteps < total_timesteps:
-            self._env_time = self._collect_time = 0.0
             iteration_start = time.perf_counter()
             callback.on_rollout_start()
-            sampled = self._sample_adaptation(
-                self._sample_train_tasks(), self.inner_steps, self.inner_step_sizes.step_sizes, callback
-            )
+            sampled = self._collect_iteration(self._sample_train_tasks(), callback)
             if sampled is None:
                 break
             batches, chain = sampled
@@ -431,16 +283,27 @@ class MetaOnPolicyAlgorithm(InnerLoopMixin, AtomicSaveLoadMixin, BaseAlgorithm):
             with torch_threads(self.update_threads):
                 self.meta_update(batches, chain)
             self._n_updates += 1
-            update_time = time.perf_counter() - update_start
-            self._record_iteration(batches, update_time, time.perf_counter() - iteration_start)
+            self._record_iteration(batches, time.perf_counter() - update_start, time.perf_counter() - iteration_start)
             if log_interval is not None and iteration % log_interval == 0:
                 self.dump_logs(iteration)
         callback.on_training_end()
         return self
 
     def dump_logs(self, iteration: int = 0) -> None:
-        """SB3's on-policy log dump (``time/iterations``, ``rollout/ep_rew_mean``, ``time/fps``...)."""
-        OnPolicyAlgorithm.dump_logs(self, iteration)  # type: ignore[arg-type]  # uses BaseAlgorithm's attributes only
+        """Write the log after meta-iteration ``iteration``, with SB3's on-policy keys (``rollout/ep_rew_mean``...)."""
+        assert self.ep_info_buffer is not None and self.ep_success_buffer is not None
+        time_elapsed = max((time.time_ns() - self.start_time) / 1e9, sys.float_info.epsilon)
+        if iteration > 0:
+            self.logger.record("time/iterations", iteration, exclude="tensorboard")
+        if len(self.ep_info_buffer) > 0 and len(self.ep_info_buffer[0]) > 0:
+            self.logger.record("rollout/ep_rew_mean", safe_mean([ep_info["r"] for ep_info in self.ep_info_buffer]))
+            self.logger.record("rollout/ep_len_mean", safe_mean([ep_info["l"] for ep_info in self.ep_info_buffer]))
+        self.logger.record("time/fps", int((self.num_timesteps - self._num_timesteps_at_start) / time_elapsed))
+        self.logger.record("time/time_elapsed", int(time_elapsed), exclude="tensorboard")
+        self.logger.record("time/total_timesteps", self.num_timesteps, exclude="tensorboard")
+        if len(self.ep_success_buffer) > 0:
+            self.logger.record("rollout/success_rate", safe_mean(self.ep_success_buffer))
+        self.logger.dump(step=self.num_timesteps)
 
     def _record_iteration(self, batches: list[EpisodeBatch], update_time: float, iteration_time: float) -> None:
         pre, post = batches[0], batches[-1]
@@ -457,7 +320,6 @@ class MetaOnPolicyAlgorithm(InnerLoopMixin, AtomicSaveLoadMixin, BaseAlgorithm):
         self.logger.record("time/iteration_s", iteration_time)
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
 
-    # Meta-test
     def adapt(
         self,
         env: GymEnv | None = None,
@@ -472,18 +334,13 @@ class MetaOnPolicyAlgorithm(InnerLoopMixin, AtomicSaveLoadMixin, BaseAlgorithm):
         :param task: the task (default: the current task of the env's first sub-env)
         :param n_steps: inner steps (0: the meta-policy itself)
         :param episodes: episodes before each step (default ``episodes_per_task``)
-        :param inner_lr: step sizes, one per step (default: ``test_inner_lr``, see :meth:`step_size_schedule`)
+        :param inner_lr: step sizes, one per step (default: ``test_inner_lr``)
         :return: an :class:`~sb3_meta.maml.policies.AdaptedPolicy` with SB3's ``predict``
         """
         vec_env = self.env if env is None else as_task_vec_env(env, None, None)
         task = get_task_vec_env(vec_env).get_tasks()[0] if task is None else task
-        adapted = adapt_to_task(self, vec_env, task, n_steps, episodes, inner_lr)
+        run = run_meta_test(self, vec_env, [task], n_steps, episodes, inner_lr=inner_lr, collect_final=False)
+        adapted = run.policies[-1].predictor(0)
         assert isinstance(adapted, AdaptedPolicy)
         adapted.task = task
         return adapted
-
-
-def _default_n_envs(env: Any, episodes_per_iteration: int) -> int:
-    from sb3_meta.vec_env import native_vec_env
-
-    return episodes_per_iteration if isinstance(env, str) and native_vec_env(env) is not None else 1

@@ -1,8 +1,7 @@
-"""Argument checks of the MAML/ANIL constructors (and the deprecated ``adapt=`` name)."""
+"""Argument checks of the MAML/ANIL constructors."""
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -11,25 +10,19 @@ from gymnasium import spaces
 from sb3_meta.common.checks import check_number
 from sb3_meta.common.maml.functional import ADAPT_CHOICES
 
-__all__ = ["check_loss_weights", "check_observation_space", "check_policy", "resolve_adapt_layers"]
+__all__ = ["check_adapt_layers", "check_loss_weights", "check_observation_space", "check_policy"]
 
 
-def resolve_adapt_layers(adapt_layers: str, adapt: str | None) -> str:
-    """``adapt_layers``, or the deprecated ``adapt`` (which shadowed the ``adapt()`` method) with a warning."""
-    if adapt is not None:
-        warnings.warn(
-            "The constructor argument adapt= is deprecated (it shadows the adapt() method once a model is loaded): "
-            "use adapt_layers='all' (MAML) or adapt_layers='head' (ANIL).",
-            DeprecationWarning,
-            stacklevel=4,  # the user's MetaTRPO(...) / MetaPPO(...) call
-        )
-        adapt_layers = adapt
+def check_adapt_layers(adapt_layers: str) -> str:
+    """``adapt_layers`` if it is ``"all"`` (MAML) or ``"head"`` (ANIL), else a ``ValueError``."""
     if adapt_layers not in ADAPT_CHOICES:
         raise ValueError(f"Unknown adapt_layers={adapt_layers!r}: accepted values are 'all' (MAML) and 'head' (ANIL).")
     return adapt_layers
 
 
-def check_policy(policy: Any) -> None:
+def check_policy(policy: Any, policy_kwargs: dict[str, Any] | None) -> None:
+    if policy_kwargs and "use_sde" in policy_kwargs:
+        raise ValueError("MAML/ANIL do not support gSDE policies (use_sde in policy_kwargs): use a plain Gaussian policy.")
     if policy in ("CnnPolicy", "MultiInputPolicy"):
         raise ValueError(
             f"Unknown policy {policy!r}: MAML/ANIL offer 'MlpPolicy' only (or an ActorCriticPolicy subclass with a flat "

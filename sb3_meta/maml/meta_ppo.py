@@ -11,7 +11,8 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 
 from sb3_meta.common.buffers import EpisodeBatch
 from sb3_meta.common.checks import check_count, check_number, finite_update
-from sb3_meta.maml.base import MetaOnPolicyAlgorithm, Params
+from sb3_meta.common.maml.inner_loop import Params, old_distributions, post_adaptation_terms
+from sb3_meta.maml.base import MetaOnPolicyAlgorithm
 
 __all__ = ["MetaPPO"]
 
@@ -69,7 +70,6 @@ class MetaPPO(MetaOnPolicyAlgorithm):
         seed: int | None = None,
         device: th.device | str = "cpu",
         _init_setup_model: bool = True,
-        adapt: str | None = None,
     ) -> None:
         self.n_epochs = check_count("n_epochs", n_epochs)
         self.clip_range = check_number("clip_range", clip_range, positive=True)
@@ -102,7 +102,6 @@ class MetaPPO(MetaOnPolicyAlgorithm):
             seed=seed,
             device=device,
             _init_setup_model=_init_setup_model,
-            adapt=adapt,
         )
         self.max_grad_norm = max_grad_norm
 
@@ -115,14 +114,14 @@ class MetaPPO(MetaOnPolicyAlgorithm):
 
     def meta_update(self, batches: list[EpisodeBatch], chain: list[Params]) -> None:
         self._update_learning_rate(self.policy.optimizer)
-        old = self._old_distributions(batches, chain)
+        old = old_distributions(self.functional, batches, chain)
         losses, kls, clip_fractions = [], [], []
         for _ in range(self.n_epochs):
-            adapted_chain, shared = self.adapt_parameters(dict(self.functional.parameters()), batches[:-1], create_graph=True)
+            adapted_chain, shared = self._inner_loop(dict(self.functional.parameters()), batches[:-1], create_graph=True)
             loss = th.zeros((), device=self.device)
             kl_total = th.zeros((), device=self.device)
             clipped_total = 0.0
-            for terms in self.post_adaptation_terms(adapted_chain, shared, batches, old):
+            for terms in post_adaptation_terms(self.functional, self.inner_loss_weights, adapted_chain, shared, batches, old):
                 ratio, advantages = terms.ratio, terms.advantages
                 clipped = th.min(ratio * advantages, th.clamp(ratio, 1 - self.clip_range, 1 + self.clip_range) * advantages)
                 loss = loss + terms.weight * (-(clipped * terms.mask).sum() / terms.n + self.kl_coef * terms.kl)

@@ -15,7 +15,8 @@ from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
 from sb3_meta.common.buffers import EpisodeBatch
 from sb3_meta.common.checks import check_count, check_number, check_range
-from sb3_meta.maml.base import MetaOnPolicyAlgorithm, Params
+from sb3_meta.common.maml.inner_loop import Params, old_distributions, post_adaptation_terms, weighted_steps
+from sb3_meta.maml.base import MetaOnPolicyAlgorithm
 
 __all__ = ["MetaTRPO"]
 
@@ -35,15 +36,11 @@ class MetaTRPO(MetaOnPolicyAlgorithm):
     :param target_kl: bound on the mean KL between the post-adaptation policies before and after the step
     :param cg_max_steps: conjugate-gradient iterations
     :param cg_damping: damping added to the Hessian-vector products
-    :param line_search_shrinking_factor: step shrink factor of the line search. 0.8 is the factor of sb3-contrib's
-        TRPO and of rllab, which MAML's code ran on. The full step is sized by the quadratic KL model to land on
-        ``target_kl``, so it often overshoots a little and is rejected; 0.5 then halves it (the default before
-        0.1.0: every meta-iteration of the HalfCheetah runs in docs/results.md took a KL of ~0.003 of 0.01).
+    :param line_search_shrinking_factor: the factor the backtracking line search shrinks a rejected step by (as in
+        sb3-contrib's TRPO and rllab)
     :param line_search_max_iter: line-search steps
-    :param hvp_subsample: fraction of the meta-batch's tasks whose episodes enter the Hessian-vector products
-        (as TRPO sub-samples its Fisher-vector products; the gradient and the line search use every task).
-        The default 0.25 learned as exact HVPs (1.0) did over 250 meta-iterations of MAML's 2D navigation at a third
-        of the update time (docs/results.md, Table 4 section); at least one task always enters.
+    :param hvp_subsample: fraction of the meta-batch's tasks whose episodes enter the Hessian-vector products, at
+        least one (as TRPO sub-samples its Fisher-vector products; the gradient and the line search use every task)
 
     The other parameters are those of :class:`~sb3_meta.maml.base.MetaOnPolicyAlgorithm`.
     """
@@ -81,7 +78,6 @@ class MetaTRPO(MetaOnPolicyAlgorithm):
         seed: int | None = None,
         device: th.device | str = "cpu",
         _init_setup_model: bool = True,
-        adapt: str | None = None,
     ) -> None:
         self.hvp_subsample = check_range("hvp_subsample", hvp_subsample, 0.0, 1.0, low_open=True)
         self.target_kl = check_number("target_kl", target_kl, positive=True)
@@ -117,7 +113,6 @@ class MetaTRPO(MetaOnPolicyAlgorithm):
             seed=seed,
             device=device,
             _init_setup_model=_init_setup_model,
-            adapt=adapt,
         )
 
     def outer_objective(
@@ -132,7 +127,7 @@ class MetaTRPO(MetaOnPolicyAlgorithm):
         """
         surrogate = th.zeros((), device=self.device)
         kl = th.zeros((), device=self.device)
-        for terms in self.post_adaptation_terms(chain, shared, batches, old_dists):
+        for terms in post_adaptation_terms(self.functional, self.inner_loss_weights, chain, shared, batches, old_dists):
             surrogate = surrogate + terms.weight * (terms.ratio * terms.advantages * terms.mask).sum() / terms.n
             kl = kl + terms.weight * terms.kl
         return surrogate, kl
@@ -156,7 +151,7 @@ class MetaTRPO(MetaOnPolicyAlgorithm):
         the inner loss.
         """
         names = self.functional.adapted_names
-        steps = self._weighted_steps()
+        steps = weighted_steps(self.inner_loss_weights)
         outputs = [chain[step][name] for step, _ in steps for name in names]
         z_adapted = [output.detach().requires_grad_(True) for output in outputs]
         z_shared = {name: value.detach().requires_grad_(True) for name, value in shared.items()}
@@ -200,11 +195,11 @@ class MetaTRPO(MetaOnPolicyAlgorithm):
         return hessian_vector_product
 
     def meta_update(self, batches: list[EpisodeBatch], chain: list[Params]) -> None:
-        old_dists = self._old_distributions(batches, chain)
+        old_dists = old_distributions(self.functional, batches, chain)
         meta_params = self.meta_parameters()
 
         # The meta-objective graph is built once; the Hessian-vector products reuse it.
-        new_chain, shared = self.adapt_parameters(dict(self.functional.parameters()), batches[:-1], create_graph=True)
+        new_chain, shared = self._inner_loop(dict(self.functional.parameters()), batches[:-1], create_graph=True)
         surrogate, _ = self.outer_objective(new_chain, shared, batches, old_dists)
         policy_gradient = flat_grad(surrogate, meta_params, retain_graph=True)  # type: ignore[arg-type]
         if not (th.isfinite(surrogate) and th.isfinite(policy_gradient).all()):
@@ -216,7 +211,7 @@ class MetaTRPO(MetaOnPolicyAlgorithm):
             subset = th.randperm(n_tasks, device=self.device)[: max(1, round(self.hvp_subsample * n_tasks))]
             hvp_batches = [batch.select_tasks(subset) for batch in batches]
             hvp_old = [(mean[subset], None if log_std is None else log_std[subset]) for mean, log_std in old_dists]
-            hvp_chain, hvp_shared = self.adapt_parameters(dict(self.functional.parameters()), hvp_batches[:-1])
+            hvp_chain, hvp_shared = self._inner_loop(dict(self.functional.parameters()), hvp_batches[:-1])
         else:
             hvp_batches, hvp_old, hvp_chain, hvp_shared = batches, old_dists, new_chain, shared
         hessian_vector_product = self.kl_hessian_vector_product(hvp_chain, hvp_shared, hvp_batches, hvp_old, meta_params)
@@ -235,7 +230,7 @@ class MetaTRPO(MetaOnPolicyAlgorithm):
         with th.no_grad():
             for line_search_steps in range(1, self.line_search_max_iter + 1):  # noqa: B007
                 vector_to_parameters(original + coefficient * max_step * search_direction, meta_params)
-                trial_chain, trial_shared = self.adapt_parameters(
+                trial_chain, trial_shared = self._inner_loop(
                     dict(self.functional.parameters()), batches[:-1], create_graph=False
                 )
                 new_surrogate, kl_value = self.outer_objective(trial_chain, trial_shared, batches, old_dists)

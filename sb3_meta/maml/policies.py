@@ -6,21 +6,35 @@ SB3's CNN and multi-input extractors do not support; flat ``Box`` observations o
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 import torch as th
-from stable_baselines3.common.policies import ActorCriticPolicy
+from gymnasium import spaces
+from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 
 from sb3_meta.common.maml.functional import PolicyFunctional, stack_parameters
 
-if TYPE_CHECKING:
-    from sb3_meta.maml.base import MetaOnPolicyAlgorithm
-
-__all__ = ["AdaptedPolicy", "MAMLTaskPolicies", "MlpPolicy", "PortableMAMLPolicies"]
+__all__ = ["AdaptedPolicy", "FunctionalModel", "MAMLTaskPolicies", "MlpPolicy", "PortableMAMLPolicies"]
 
 MlpPolicy = ActorCriticPolicy
 Params = dict[str, th.Tensor]
+
+
+class FunctionalModel(Protocol):
+    """What the policies here act with: a MetaTRPO / MetaPPO model, or its policy rebuilt in a ``RayVecEnv`` worker."""
+
+    @property
+    def policy(self) -> BasePolicy: ...
+
+    @property
+    def functional(self) -> PolicyFunctional: ...
+
+    @property
+    def device(self) -> th.device: ...
+
+    @property
+    def action_space(self) -> spaces.Space: ...
 
 
 class AdaptedPolicy:
@@ -33,7 +47,7 @@ class AdaptedPolicy:
     :param task: the task it was adapted to
     """
 
-    def __init__(self, model: MetaOnPolicyAlgorithm, adapted: Params, task: Any = None) -> None:
+    def __init__(self, model: FunctionalModel, adapted: Params, task: Any = None) -> None:
         self.model = model
         self.adapted = {name: value.detach().unsqueeze(0) for name, value in adapted.items()}
         self.task = task
@@ -59,7 +73,9 @@ class AdaptedPolicy:
             assert isinstance(obs_tensor, th.Tensor), "MAML/ANIL policies take Box observations"
             dist = functional.distribution_params(self.adapted, shared, obs_tensor.float().unsqueeze(0))
             actions = functional.sample(dist, deterministic)[0].cpu().numpy()
-        actions = self.model._clip_actions(actions)
+        space = self.model.action_space
+        if isinstance(space, spaces.Box):
+            actions = np.clip(actions, space.low, space.high)
         if not vectorized:
             actions = actions[0]
         return actions, None
@@ -76,7 +92,7 @@ class MAMLTaskPolicies:
     :param n_tasks: the number of tasks (only needed with ``adapted=None``)
     """
 
-    def __init__(self, model: MetaOnPolicyAlgorithm, adapted: Params | None, n_tasks: int | None = None) -> None:
+    def __init__(self, model: FunctionalModel, adapted: Params | None, n_tasks: int | None = None) -> None:
         self.model = model
         self.adapted = None if adapted is None else {k: v.detach() for k, v in adapted.items()}
         if self.adapted is not None:
@@ -165,4 +181,4 @@ class PortableMAMLPolicies:
             _REBUILT[key] = _Rebuilt(policy, self.adapted_names)
         rebuilt = _REBUILT[key]
         rebuilt.policy.load_state_dict(self.state)
-        return MAMLTaskPolicies(rebuilt, self.adapted, self.n_tasks).actor(assignment, deterministic)  # type: ignore[arg-type]
+        return MAMLTaskPolicies(rebuilt, self.adapted, self.n_tasks).actor(assignment, deterministic)

@@ -1,6 +1,6 @@
 """Meta-Q-Learning (Fakoor et al., ICLR 2020): TD3 with a context, multi-task meta-training, propensity-weighted adaptation."""
 
-from sb3_meta.mql.adaptation import ContextPolicy, MQLTaskPolicies, ParameterSnapshot
+from sb3_meta.mql.adaptation import ContextPolicy, MQLAdaptation, MQLTaskPolicies, ParameterSnapshot
 from sb3_meta.mql.buffers import ContextReplayBuffer, ContextReplayBufferSamples
 from sb3_meta.mql.mql import MQL
 from sb3_meta.mql.policies import ContextActor, ContextCritic, ContextEncoder, MlpPolicy, MQLPolicy
@@ -21,6 +21,7 @@ __all__ = [
     "ContextReplayBuffer",
     "ContextReplayBufferSamples",
     "LogisticRegression",
+    "MQLAdaptation",
     "MQLPolicy",
     "MQLTaskPolicies",
     "MlpPolicy",

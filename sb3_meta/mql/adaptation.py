@@ -1,28 +1,27 @@
-"""MQL's adaptation (Fakoor et al. 2020, Sec. 4.2) and its side of the meta-learner contract.
+"""MQL's adaptation (Fakoor et al. 2020, Sec. 4.2) and the policies MQL acts with in the meta-test.
 
-:class:`MQLAdaptationMixin` gives :class:`~sb3_meta.mql.mql.MQL` the
-:class:`~sb3_meta.common.meta_learner.MetaLearner` methods: the policies it collects with
-(:class:`MQLTaskPolicies`, a history window per sub-env), adaptation from given episodes (propensity
-classifier, ESS, proximal TD3 steps) and ``adapt()``, which returns a :class:`ContextPolicy` (SB3's
-``predict`` plus how to advance the history window).
+:class:`MQLAdaptation` adapts a meta-trained :class:`~sb3_meta.mql.mql.MQL` model to a new task's episodes
+(propensity classifier, ESS, proximal TD3 steps) and returns the adapted model. :class:`MQLTaskPolicies` (a history
+window per sub-env) are what the collector acts with, :class:`ContextPolicy` (SB3's ``predict`` plus how to advance
+the history window) what ``MQL.adapt()`` returns.
 """
 
 from __future__ import annotations
 
-import copy
-import warnings
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import Protocol, TypeVar
 
 import numpy as np
 import torch as th
-from stable_baselines3.common.type_aliases import GymEnv
+from gymnasium import spaces
+from stable_baselines3.common.logger import Logger
+from stable_baselines3.common.noise import ActionNoise
+from stable_baselines3.common.vec_env import VecNormalize
 from torch import nn
 
-from sb3_meta.common.checks import check_count
 from sb3_meta.common.collection import Episode
-from sb3_meta.common.meta_learner import adapt_to_task
 from sb3_meta.mql.buffers import ContextReplayBuffer, ContextReplayBufferSamples
+from sb3_meta.mql.policies import ContextActor, MQLPolicy
 from sb3_meta.mql.propensity import (
     LogisticRegression,
     effective_sample_size,
@@ -30,12 +29,110 @@ from sb3_meta.mql.propensity import (
     propensity_weights,
     proximal_coefficient,
 )
-from sb3_meta.vec_env import as_task_vec_env, get_task_vec_env
 
-if TYPE_CHECKING:
-    from sb3_meta.mql.mql import MQL
+__all__ = [
+    "NEW_TASK_ID",
+    "AdaptableModel",
+    "ContextModel",
+    "ContextPolicy",
+    "MQLAdaptation",
+    "MQLTaskPolicies",
+    "ParameterSnapshot",
+]
 
-__all__ = ["NEW_TASK_ID", "ContextPolicy", "MQLAdaptationMixin", "MQLTaskPolicies", "ParameterSnapshot"]
+SelfAdaptableModel = TypeVar("SelfAdaptableModel", bound="AdaptableModel")
+
+
+class ContextModel(Protocol):
+    """What MQL's policies act with: an :class:`~sb3_meta.mql.mql.MQL` model, meta-trained or adapted."""
+
+    @property
+    def policy(self) -> MQLPolicy: ...
+
+    @property
+    def observation_space(self) -> spaces.Space: ...
+
+    @property
+    def action_noise(self) -> ActionNoise | None: ...
+
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]: ...
+
+    def update_history(
+        self, history: np.ndarray, actions: np.ndarray, rewards: np.ndarray, next_observations: np.ndarray
+    ) -> np.ndarray: ...
+
+
+class AdaptableModel(ContextModel, Protocol):
+    """What :class:`MQLAdaptation` reads and runs of an :class:`~sb3_meta.mql.mql.MQL` model (see its parameters)."""
+
+    replay_buffer: ContextReplayBuffer
+    adaptation_info: dict[str, float]
+
+    @property
+    def action_space(self) -> spaces.Space: ...
+
+    @property
+    def device(self) -> th.device: ...
+
+    @property
+    def actor(self) -> ContextActor: ...
+
+    @property
+    def logger(self) -> Logger: ...
+
+    @property
+    def _vec_normalize_env(self) -> VecNormalize | None: ...
+
+    @property
+    def batch_size(self) -> int: ...
+
+    @property
+    def adaptation(self) -> bool: ...
+
+    @property
+    def adaptation_new_steps(self) -> int: ...
+
+    @property
+    def adaptation_meta_steps(self) -> int: ...
+
+    @property
+    def adaptation_batch_multiplier(self) -> int: ...
+
+    @property
+    def beta_clip(self) -> float: ...
+
+    @property
+    def propensity_reg(self) -> float: ...
+
+    @property
+    def propensity_max_iter(self) -> int: ...
+
+    @property
+    def propensity_train_samples(self) -> int | None: ...
+
+    @property
+    def propensity_use_observations(self) -> bool: ...
+
+    @property
+    def proximal_coef(self) -> float | None: ...
+
+    @property
+    def normalize_beta(self) -> bool: ...
+
+    def _check_trained(self) -> None: ...
+
+    def _copy_for_adaptation(self: SelfAdaptableModel) -> SelfAdaptableModel: ...
+
+    def _gradient_step(
+        self, data: ContextReplayBufferSamples, weights: th.Tensor | None = None, proximal: float = 0.0
+    ) -> tuple[float, float | None]: ...
+
 
 #: Task id under which transitions of a task being adapted to are stored.
 NEW_TASK_ID = -2
@@ -75,7 +172,7 @@ class ContextPolicy:
     :param model: the (adapted or meta-trained) MQL model it acts with (:attr:`model`)
     """
 
-    def __init__(self, model: MQL) -> None:
+    def __init__(self, model: ContextModel) -> None:
         self.model = model
 
     def initial_state(self, observations: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -105,9 +202,9 @@ class ContextPolicy:
 class _HistoryActor:
     """The collector's actor: per sub-env history windows, each task acting with its own model."""
 
-    def __init__(self, models: list[MQL], assignment: np.ndarray, deterministic: bool) -> None:
+    def __init__(self, models: Sequence[ContextModel], assignment: np.ndarray, deterministic: bool) -> None:
         self.meta = models[0]
-        self.groups: dict[int, tuple[MQL, np.ndarray]] = {}
+        self.groups: dict[int, tuple[ContextModel, np.ndarray]] = {}
         for j, task in enumerate(assignment):
             model = models[int(task)]
             self.groups.setdefault(id(model), (model, np.empty(0, dtype=np.int64)))
@@ -144,7 +241,7 @@ class MQLTaskPolicies:
     meta-trained model's ``action_noise`` (if any).
     """
 
-    def __init__(self, models: Sequence[MQL]) -> None:
+    def __init__(self, models: Sequence[ContextModel]) -> None:
         self.models = list(models)
 
     @property
@@ -158,157 +255,74 @@ class MQLTaskPolicies:
         return ContextPolicy(self.models[index])
 
 
-class MQLAdaptationMixin:
-    """The meta-learner side of :class:`~sb3_meta.mql.mql.MQL`: collection policies, adaptation, ``adapt()``."""
+class MQLAdaptation:
+    """MQL's adaptation of ``model`` to a new task (Fakoor et al. 2020, Sec. 4.2); ``model`` is not changed.
 
-    collect_deterministic: ClassVar[bool] = True
+    :param model: the meta-trained :class:`~sb3_meta.mql.mql.MQL` model (its settings: ``adaptation_*``,
+        ``propensity_*``, ``beta_clip``, ``proximal_coef``, ``normalize_beta``)
+    """
 
-    # The MetaLearner contract
-    def meta_policies(self: MQL, n_tasks: int) -> MQLTaskPolicies:  # type: ignore[misc]
-        """The meta-trained policy (with its context) for ``n_tasks`` tasks."""
-        return MQLTaskPolicies([self] * check_count("n_tasks", n_tasks))
+    def __init__(self, model: AdaptableModel) -> None:
+        self.model = model
 
-    def adapt_to_episodes(  # type: ignore[misc]
-        self: MQL, rounds: Sequence[Sequence[Sequence[Episode]]], inner_lr: Any = None
-    ) -> MQLTaskPolicies:
-        """Adapt to each task on all its episodes so far (``rounds[k][task]``); MQL adapts once per call.
-
-        Before any training (or with ``adaptation=False``) the meta-trained policy is returned (with a warning
-        in the first case).
-        """
-        self.check_meta_test(None, inner_lr)
-        if len(rounds) == 0:
-            raise ValueError("adapt_to_episodes needs at least one round of episodes.")
-        if not self.adaptation:
-            return self.meta_policies(len(rounds[0]))
-        if not self._can_adapt():
-            warnings.warn("MQL has not been trained yet: the adapted policies are the meta-trained one.", stacklevel=2)
-            return self.meta_policies(len(rounds[0]))
-        per_task = [[episode for round_episodes in rounds for episode in round_episodes[i]] for i in range(len(rounds[0]))]
-        return MQLTaskPolicies([self.adapt_to_task_episodes(episodes) for episodes in per_task])
-
-    def check_meta_test(self, batch_timesteps: int | None, inner_lr: Any) -> None:
-        if inner_lr is not None:
-            raise ValueError("inner_lr does not apply to MQL, which adapts by propensity-weighted TD3 steps.")
-        if batch_timesteps is not None:
-            raise ValueError("MQL's meta-test protocol collects whole episodes: use episodes_per_task, not batch_timesteps.")
-
-    def describe_step_sizes(self, n_steps: int, inner_lr: Any = None) -> None:
-        return None
-
-    def adapt(  # type: ignore[misc]
-        self: MQL,
-        env: GymEnv | None = None,
-        task: Any = None,
-        n_steps: int = 1,
-        episodes: int | None = None,
-        inner_lr: Any = None,
-    ) -> ContextPolicy:
-        """Collect ``episodes`` episodes of ``task`` with the meta-trained policy, then run MQL's adaptation on them.
-
-        This model (θ_meta, its optimisers and replay buffer) is not changed; the adapted model is the returned
-        policy's ``model``. With ``adaptation=False`` (TD3-context) the policy acts with this model itself.
-
-        :param env: the task distribution to collect on (default: the training env)
-        :param task: the task (default: the current task of the env's first sub-env)
-        :param n_steps: rounds of collection and adaptation (0: the meta-trained policy)
-        :param episodes: new-task episodes per round (default ``episodes_per_task``)
-        :param inner_lr: not used by MQL (must be ``None``)
-        """
-        self._check_trained()
-        vec_env = self.env if env is None else as_task_vec_env(env, None, None)
-        task = get_task_vec_env(vec_env).get_tasks()[0] if task is None else task
-        policy = adapt_to_task(self, vec_env, task, n_steps, episodes, inner_lr)
-        assert isinstance(policy, ContextPolicy)
-        return policy
-
-    # Adaptation
-    def _can_adapt(self: MQL) -> bool:  # type: ignore[misc]
-        return self._n_updates > 0 and self.replay_buffer is not None and self.replay_buffer.size() > 0
-
-    def _check_trained(self: MQL) -> None:  # type: ignore[misc]
-        if self._n_updates == 0:
-            raise RuntimeError(
-                "MQL.adapt needs a meta-trained model: call learn() first (no gradient step has been taken yet)."
-            )
-        if self.replay_buffer is None or self.replay_buffer.size() == 0:
-            raise RuntimeError(
-                "MQL.adapt recycles the meta-training replay buffer, which is empty (SB3 does not save it with the model): "
-                "call model.load_replay_buffer(path) after loading, or train first."
-            )
-
-    def propensity_features(self: MQL, data: ContextReplayBufferSamples) -> np.ndarray:  # type: ignore[misc]
+    def propensity_features(self, data: ContextReplayBufferSamples) -> np.ndarray:
         """Classifier features of transitions: the meta-trained actor's context ``z`` (and the observation)."""
-        parts = []
+        model, parts = self.model, []
         with th.no_grad():
-            if self.actor.context_encoder is not None:
-                parts.append(self.actor.context_encoder(data.histories))
-            if self.propensity_use_observations or self.actor.context_encoder is None:
+            if model.actor.context_encoder is not None:
+                parts.append(model.actor.context_encoder(data.histories))
+            if model.propensity_use_observations or model.actor.context_encoder is None:
                 parts.append(data.observations)
         return th.cat(parts, dim=1).cpu().numpy()
 
-    def fit_propensity(  # type: ignore[misc]
-        self: MQL, new_data: ContextReplayBufferSamples
-    ) -> tuple[LogisticRegression, np.ndarray, int]:
+    def fit_propensity(self, new_data: ContextReplayBufferSamples) -> tuple[LogisticRegression, np.ndarray, int]:
         """Fit the classifier on ``new_data`` against recent meta-train transitions.
 
         :return: the classifier, β of the meta-train sample it saw, and that sample's size
         """
+        model = self.model
         n_new = len(new_data.rewards)
-        n_train = self.propensity_train_samples or n_new
-        train_data = self.replay_buffer.samples_at(*self.replay_buffer.sample_recent_indices(n_train))
+        n_train = model.propensity_train_samples or n_new
+        train_data = model.replay_buffer.samples_at(*model.replay_buffer.sample_recent_indices(n_train))
         new_features, train_features = self.propensity_features(new_data), self.propensity_features(train_data)
         features = np.concatenate([new_features, train_features])
         labels = np.concatenate([np.ones(n_new), np.zeros(n_train)])
-        classifier = fit_logistic_regression(features, labels, self.propensity_reg, self.propensity_max_iter)
-        beta = propensity_weights(classifier, train_features, n_new, n_train, self.beta_clip)
+        classifier = fit_logistic_regression(features, labels, model.propensity_reg, model.propensity_max_iter)
+        beta = propensity_weights(classifier, train_features, n_new, n_train, model.beta_clip)
         return classifier, beta, n_train
 
-    def _copy_for_adaptation(self: MQL) -> MQL:  # type: ignore[misc]
-        """A deep copy that shares what adaptation must not copy (the env, the meta-train replay buffer, the logger)."""
-        shared = [self.env, self.replay_buffer, getattr(self, "_logger", None), self._vec_normalize_env]
-        memo: dict[int, Any] = {id(obj): obj for obj in shared if obj is not None}
-        adapted: MQL = copy.deepcopy(self, memo)
-        lr = self.adaptation_learning_rate or self.lr_schedule(self._current_progress_remaining)
-        optimizer_kwargs = self.policy.optimizer_kwargs
-        adapted.actor.optimizer = self.policy.optimizer_class(adapted.actor.parameters(), lr=lr, **optimizer_kwargs)  # type: ignore[call-arg]
-        adapted.critic.optimizer = self.policy.optimizer_class(adapted.critic.parameters(), lr=lr, **optimizer_kwargs)  # type: ignore[call-arg]
-        adapted.theta_meta = ParameterSnapshot(self._network_parameters())
-        adapted.is_adapted = True
-        adapted._last_obs = None
-        return adapted
-
-    def adapt_to_task_episodes(self: MQL, episodes: Sequence[Episode]) -> MQL:  # type: ignore[misc]
-        """MQL's adaptation (Fakoor et al. 2020, Sec. 4.2) on one new task's ``episodes``; returns a new model.
+    def adapted_model(self, episodes: Sequence[Episode]) -> AdaptableModel:
+        """The model adapted to one new task's ``episodes`` (the meta-trained one itself with ``adaptation=False``).
 
         1. fit the propensity classifier, β on meta-train transitions, ESS, λ (1 − ESS or ``proximal_coef``);
         2. ``adaptation_new_steps`` TD3 steps on the new transitions;
         3. ``adaptation_meta_steps`` TD3 steps on ``batch_size * adaptation_batch_multiplier`` meta-train
            transitions weighted by β, with ``λ‖θ − θ_meta‖²`` on actor and critic.
         """
-        if not self.adaptation:
-            return self
-        self._check_trained()
-        new_buffer = self._episode_buffer(episodes)
+        model = self.model
+        if not model.adaptation:
+            return model
+        model._check_trained()
+        new_buffer = self.episode_buffer(episodes)
         n_new = new_buffer.size()
         new_data = new_buffer.samples_at(np.arange(n_new), np.zeros(n_new, dtype=np.int64))
         classifier, beta, n_train = self.fit_propensity(new_data)
         ess = effective_sample_size(beta)
-        lam = proximal_coefficient(ess) if self.proximal_coef is None else float(self.proximal_coef)
-        adapted = self._copy_for_adaptation()
+        lam = proximal_coefficient(ess) if model.proximal_coef is None else float(model.proximal_coef)
+        adapted = model._copy_for_adaptation()
         adapted.replay_buffer = new_buffer
         adapted.policy.set_training_mode(True)
-        for _ in range(self.adaptation_new_steps):
-            adapted._gradient_step(new_buffer.sample(self.batch_size))  # type: ignore[arg-type]
-        meta_batch = self.batch_size * self.adaptation_batch_multiplier
+        for _ in range(model.adaptation_new_steps):
+            adapted._gradient_step(new_buffer.sample(model.batch_size))  # type: ignore[arg-type]
+        meta_batch = model.batch_size * model.adaptation_batch_multiplier
         weights_mean = []
-        for _ in range(self.adaptation_meta_steps):
-            data = self.replay_buffer.sample(meta_batch, env=self._vec_normalize_env)
-            batch_beta = propensity_weights(classifier, self.propensity_features(data), n_new, n_train, self.beta_clip)  # type: ignore[arg-type]
-            if self.normalize_beta:
+        for _ in range(model.adaptation_meta_steps):
+            data = model.replay_buffer.sample(meta_batch, env=model._vec_normalize_env)
+            batch_beta = propensity_weights(classifier, self.propensity_features(data), n_new, n_train, model.beta_clip)  # type: ignore[arg-type]
+            if model.normalize_beta:
                 batch_beta = batch_beta / max(batch_beta.mean(), 1e-8)
             weights_mean.append(float(batch_beta.mean()))
-            weights = th.as_tensor(batch_beta, dtype=th.float32, device=self.device).reshape(-1, 1)
+            weights = th.as_tensor(batch_beta, dtype=th.float32, device=model.device).reshape(-1, 1)
             adapted._gradient_step(data, weights, lam)  # type: ignore[arg-type]
         adapted.policy.set_training_mode(False)
         adapted.adaptation_info = {
@@ -320,22 +334,23 @@ class MQLAdaptationMixin:
             "n_new_transitions": float(n_new),
             "classifier_iterations": float(classifier.n_iterations),
         }
-        if getattr(self, "_logger", None) is not None:  # a loaded model has no logger before learn()
+        if getattr(model, "_logger", None) is not None:  # a loaded model has no logger before learn()
             for key, value in adapted.adaptation_info.items():
-                self.logger.record(f"adapt/{key}", value)
+                model.logger.record(f"adapt/{key}", value)
         return adapted
 
-    def _episode_buffer(self: MQL, episodes: Sequence[Episode]) -> ContextReplayBuffer:  # type: ignore[misc]
+    def episode_buffer(self, episodes: Sequence[Episode]) -> ContextReplayBuffer:
         """The new task's transitions in a replay buffer of their own (actions scaled to [-1, 1])."""
+        model = self.model
         size = sum(len(episode) for episode in episodes)
         if size == 0:
             raise ValueError("Cannot adapt on no transitions: collect at least one step of the new task.")
         buffer = ContextReplayBuffer(
             size,
-            self.observation_space,
-            self.action_space,
-            device=self.device,
-            history_length=self.replay_buffer.history_length,
+            model.observation_space,
+            model.action_space,
+            device=model.device,
+            history_length=model.replay_buffer.history_length,
         )
         buffer.current_task_ids[:] = NEW_TASK_ID
         for episode in episodes:
@@ -343,7 +358,7 @@ class MQLAdaptationMixin:
                 raise ValueError(
                     "MQL adapts on transitions: the episodes need next_observations (the collector records them)."
                 )
-            scaled = self.policy.scale_action(np.asarray(episode.actions, dtype=np.float32))
+            scaled = model.policy.scale_action(np.asarray(episode.actions, dtype=np.float32))
             dones = episode.dones
             buffer.start_episodes()
             for t in range(len(episode)):

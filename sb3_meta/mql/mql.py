@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+import warnings
 from collections.abc import Sequence
 from typing import Any, ClassVar, TypeVar
 
@@ -19,8 +21,10 @@ from stable_baselines3.common.vec_env import VecEnv
 from torch.nn import functional as F
 
 from sb3_meta.common.checks import check_count, check_number, check_range, finite_update
+from sb3_meta.common.collection import Episode
+from sb3_meta.common.meta_learner import run_meta_test
 from sb3_meta.common.save_util import AtomicSaveLoadMixin
-from sb3_meta.mql.adaptation import MQLAdaptationMixin, ParameterSnapshot
+from sb3_meta.mql.adaptation import ContextPolicy, MQLAdaptation, MQLTaskPolicies, ParameterSnapshot
 from sb3_meta.mql.buffers import ContextReplayBuffer, ContextReplayBufferSamples
 from sb3_meta.mql.policies import ContextActor, ContextCritic, MlpPolicy, MQLPolicy, fused_contexts
 from sb3_meta.vec_env import TaskVecEnv, as_task_vec_env, get_task_vec_env
@@ -30,7 +34,7 @@ __all__ = ["MQL"]
 SelfMQL = TypeVar("SelfMQL", bound="MQL")
 
 
-class MQL(MQLAdaptationMixin, AtomicSaveLoadMixin, TD3):
+class MQL(AtomicSaveLoadMixin, TD3):
     """Meta-Q-Learning (MQL) and TD3-context.
 
     TD3 whose actor ``[s, z] → a`` and twin critics ``[s, a, z] → Q`` are conditioned on a context ``z``: the
@@ -46,9 +50,8 @@ class MQL(MQLAdaptationMixin, AtomicSaveLoadMixin, TD3):
 
     Task handling: while training, the TaskVecEnv gives a sub-env a fresh train task whenever its episode ends
     (``TaskVecEnv(resample="episode")``, which MQL sets on its env; see :class:`~sb3_meta.vec_env.TaskVecEnv`
-    for how each kind of VecEnv starts the new task). Adaptation and the meta-test are in
-    :class:`~sb3_meta.mql.adaptation.MQLAdaptationMixin`: ``adapt()`` returns a
-    :class:`~sb3_meta.mql.adaptation.ContextPolicy` whose ``model`` is the adapted MQL.
+    for how each kind of VecEnv starts the new task). Adaptation is :class:`~sb3_meta.mql.adaptation.MQLAdaptation`;
+    ``adapt()`` returns a :class:`~sb3_meta.mql.adaptation.ContextPolicy` whose ``model`` is the adapted MQL.
 
     :param policy: ``"MlpPolicy"`` or an :class:`~sb3_meta.mql.policies.MQLPolicy` subclass
     :param env: a task distribution (TaskVecEnv, VecEnv of MetaEnvs, MetaEnv, or a registered id)
@@ -96,6 +99,7 @@ class MQL(MQLAdaptationMixin, AtomicSaveLoadMixin, TD3):
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
+    collect_deterministic: ClassVar[bool] = True
     policy: MQLPolicy
     actor: ContextActor  # type: ignore[assignment]
     actor_target: ContextActor  # type: ignore[assignment]
@@ -471,6 +475,90 @@ class MQL(MQLAdaptationMixin, AtomicSaveLoadMixin, TD3):
         progress_bar: bool = False,
     ) -> SelfMQL:
         return super().learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar)
+
+    # The MetaLearner contract (sb3_meta.common.meta_learner)
+    def meta_policies(self, n_tasks: int) -> MQLTaskPolicies:
+        """The meta-trained policy (with its context) for ``n_tasks`` tasks."""
+        return MQLTaskPolicies([self] * check_count("n_tasks", n_tasks))
+
+    def adapt_to_episodes(self, rounds: Sequence[Sequence[Sequence[Episode]]], inner_lr: Any = None) -> MQLTaskPolicies:
+        """Adapt to each task on all its episodes so far (``rounds[k][task]``); MQL adapts once per call.
+
+        Before any training (or with ``adaptation=False``) the meta-trained policy is returned (with a warning
+        in the first case).
+        """
+        self.check_meta_test(None, inner_lr)
+        if len(rounds) == 0:
+            raise ValueError("adapt_to_episodes needs at least one round of episodes.")
+        if not self.adaptation:
+            return self.meta_policies(len(rounds[0]))
+        if not self._can_adapt():
+            warnings.warn("MQL has not been trained yet: the adapted policies are the meta-trained one.", stacklevel=2)
+            return self.meta_policies(len(rounds[0]))
+        per_task = [[episode for round_episodes in rounds for episode in round_episodes[i]] for i in range(len(rounds[0]))]
+        adaptation = MQLAdaptation(self)
+        return MQLTaskPolicies([adaptation.adapted_model(episodes) for episodes in per_task])
+
+    def check_meta_test(self, batch_timesteps: int | None, inner_lr: Any) -> None:
+        if inner_lr is not None:
+            raise ValueError("inner_lr does not apply to MQL, which adapts by propensity-weighted TD3 steps.")
+        if batch_timesteps is not None:
+            raise ValueError("MQL's meta-test protocol collects whole episodes: use episodes_per_task, not batch_timesteps.")
+
+    def describe_step_sizes(self, n_steps: int, inner_lr: Any = None) -> None:
+        return None
+
+    def adapt(
+        self, env: GymEnv | None = None, task: Any = None, n_steps: int = 1, episodes: int | None = None, inner_lr: Any = None
+    ) -> ContextPolicy:
+        """Collect ``episodes`` episodes of ``task`` with the meta-trained policy, then run MQL's adaptation on them.
+
+        This model (θ_meta, its optimisers and replay buffer) is not changed; the adapted model is the returned
+        policy's ``model``. With ``adaptation=False`` (TD3-context) the policy acts with this model itself.
+
+        :param env: the task distribution to collect on (default: the training env)
+        :param task: the task (default: the current task of the env's first sub-env)
+        :param n_steps: rounds of collection and adaptation (0: the meta-trained policy)
+        :param episodes: new-task episodes per round (default ``episodes_per_task``)
+        :param inner_lr: not used by MQL (must be ``None``)
+        """
+        self._check_trained()
+        vec_env = self.env if env is None else as_task_vec_env(env, None, None)
+        task = get_task_vec_env(vec_env).get_tasks()[0] if task is None else task
+        run = run_meta_test(self, vec_env, [task], n_steps, episodes, inner_lr=inner_lr, collect_final=False)
+        policy = run.policies[-1].predictor(0)
+        assert isinstance(policy, ContextPolicy)
+        return policy
+
+    # Adaptation (sb3_meta.mql.adaptation.MQLAdaptation)
+    def _can_adapt(self) -> bool:
+        return self._n_updates > 0 and self.replay_buffer is not None and self.replay_buffer.size() > 0
+
+    def _check_trained(self) -> None:
+        if self._n_updates == 0:
+            raise RuntimeError(
+                "MQL.adapt needs a meta-trained model: call learn() first (no gradient step has been taken yet)."
+            )
+        if self.replay_buffer is None or self.replay_buffer.size() == 0:
+            raise RuntimeError(
+                "MQL.adapt recycles the meta-training replay buffer, which is empty (SB3 does not save it with the model): "
+                "call model.load_replay_buffer(path) after loading, or train first."
+            )
+
+    def _copy_for_adaptation(self: SelfMQL) -> SelfMQL:
+        """A deep copy that shares what adaptation must not copy (the env, the meta-train replay buffer, the logger),
+        with fresh optimisers and θ_meta, the parameters it adapts from."""
+        shared = [self.env, self.replay_buffer, getattr(self, "_logger", None), self._vec_normalize_env]
+        memo: dict[int, Any] = {id(obj): obj for obj in shared if obj is not None}
+        adapted = copy.deepcopy(self, memo)
+        lr = self.adaptation_learning_rate or self.lr_schedule(self._current_progress_remaining)
+        optimizer_kwargs = self.policy.optimizer_kwargs
+        adapted.actor.optimizer = self.policy.optimizer_class(adapted.actor.parameters(), lr=lr, **optimizer_kwargs)  # type: ignore[call-arg]
+        adapted.critic.optimizer = self.policy.optimizer_class(adapted.critic.parameters(), lr=lr, **optimizer_kwargs)  # type: ignore[call-arg]
+        adapted.theta_meta = ParameterSnapshot(self._network_parameters())
+        adapted.is_adapted = True
+        adapted._last_obs = None
+        return adapted
 
 
 def _task_key(task: Any) -> Any:

@@ -148,9 +148,8 @@ class MetaExperimentManager(ExperimentManager):
         return VecFrameStack(env, self.frame_stack) if self.frame_stack else env
 
     def _load_pretrained_agent(self, hyperparams: dict[str, Any], env: VecEnv) -> BaseAlgorithm:
-        # SB3's load sets every keyword as an attribute: what a model adapts is fixed when it is built, and the
-        # deprecated `adapt` key would shadow the model's adapt() method.
-        adapt_layers = hyperparams.pop("adapt_layers", hyperparams.pop("adapt", None)) if self.is_meta else None
+        # SB3's load sets every keyword as an attribute: what a model adapts is fixed when it is built.
+        adapt_layers = hyperparams.pop("adapt_layers", None) if self.is_meta else None
         model = super()._load_pretrained_agent(hyperparams, env)
         if adapt_layers is not None and getattr(model, "adapt_layers", adapt_layers) != adapt_layers:
             raise ZooUsageError(
