@@ -175,7 +175,7 @@ def plot_paths(run: dict[str, Any], path: pathlib.Path) -> str:
     import torch as th
 
     import sb3_meta
-    from sb3_meta.common.plots import plot_navigation_trajectories
+    from sb3_meta.envs.navigation import plot_navigation_trajectories
     from sb3_meta.maml import MetaPPO, MetaTRPO
 
     model = (MetaPPO if run["algo"] == "meta_ppo" else MetaTRPO).load(ROOT.parent / run["model"], device="cpu")

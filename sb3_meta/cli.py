@@ -17,7 +17,6 @@ gets one ``error:`` line on stderr and exit status 2.
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import sys
 import time
@@ -26,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from sb3_meta.common.io import atomic_write_text, save_figure
-from sb3_meta.common.plots import plot_adaptation, plot_navigation_trajectories
+from sb3_meta.common.plots import plot_adaptation
 from sb3_meta.watch import WatchUsageError, add_watch_commands
 
 __all__ = ["main"]
@@ -84,6 +83,8 @@ def demo(args: argparse.Namespace) -> int:
         + " (MAML paper, Table 4, after 500 iterations: -40.41 / -11.68 / -3.33 / -3.23)."
     )
     if args.plot:
+        from sb3_meta.envs.navigation import plot_navigation_trajectories
+
         tasks = test_env.sample_tasks(4, seed=args.seed + 2)
         print(f"Paths before and after 1 and 2 adaptation steps: {plot_navigation_trajectories(model, tasks, args.plot)}")
     if args.save:
@@ -172,39 +173,13 @@ def _metaworld_benchmark(env_id: str) -> tuple[str, str | None] | None:
     return None
 
 
-def _import_gym_packages(modules: list[str]) -> None:
-    for module in dict.fromkeys(modules):
-        try:
-            importlib.import_module(module)
-        except ImportError as error:
-            raise UsageError(f"--gym-packages: cannot import {module!r} ({error}).") from error
-
-
-def run_folder_of(args: argparse.Namespace) -> Any:
-    """The :class:`~sb3_meta.integrations.rl_zoo3.ZooRun` that ``args`` name: a folder, or ``--algo --env -f --exp-id``.
-
-    ``--gym-packages`` are imported first (they register the run's env), then those the run was trained with.
-    """
-    zoo = _zoo()
-    if args.folder is None:
-        if not (args.algo and args.env):
-            raise UsageError(f"{args.command} needs a run folder, or --algo and --env (with -f LOG_FOLDER, --exp-id).")
-        folder = zoo.run_folder(args.log_folder, args.algo, args.env, args.exp_id)
-    else:
-        folder = Path(args.folder)
-    _import_gym_packages(args.gym_packages)
-    run = zoo.load_zoo_run(folder)
-    _import_gym_packages(list(run.args.get("gym_packages") or []))
-    return run
-
-
 def evaluate(args: argparse.Namespace) -> int:
     """Meta-test a trained model folder: return and success before adaptation and after each step, on held-out tasks."""
     _set_threads(args.num_threads)
     from sb3_meta.common.evaluation import evaluate_adaptation
 
     zoo = _zoo()
-    run = run_folder_of(args)
+    run = zoo.run_folder_of(args)
     folder = run.folder
     if not zoo.is_meta_algorithm(run.algo):
         raise UsageError(
@@ -350,7 +325,8 @@ def plot(args: argparse.Namespace) -> int:
 
 
 def add_run_arguments(parser: argparse.ArgumentParser) -> None:
-    """The arguments that name a run folder (:func:`run_folder_of` reads them) and the modules its env needs."""
+    """The arguments that name a run folder (``run_folder_of`` in :mod:`sb3_meta.integrations.rl_zoo3.runs` reads them)
+    and the modules its env needs."""
     parser.add_argument("folder", nargs="?", help="the run folder, e.g. logs/meta_trpo/sb3_meta-Navigation2D-v0_1")
     parser.add_argument("--algo", help="with --env: find the run in -f LOG_FOLDER instead")
     parser.add_argument("--env", help="env id of the run")

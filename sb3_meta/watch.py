@@ -25,9 +25,13 @@ def _record(args: argparse.Namespace) -> Any:
         os.environ.setdefault("MUJOCO_GL", "egl")  # MuJoCo's headless renderer, before mujoco is imported
     import torch as th
 
-    from sb3_meta.cli import run_folder_of
     from sb3_meta.common.video import record_adaptation
     from sb3_meta.vec_env.task_vec_env import get_task_vec_env
+
+    try:
+        from sb3_meta.integrations.rl_zoo3.runs import run_folder_of
+    except ImportError as error:  # the zoo extra is not installed
+        raise WatchUsageError(str(error)) from error
 
     th.set_num_threads(args.num_threads)
     run = run_folder_of(args)

@@ -21,9 +21,9 @@ from typing import Any
 
 import numpy as np
 import torch as th
+from stable_baselines3.common.policies import ActorCriticPolicy
 
 from sb3_meta.envs.constructors import Navigation2DEnv
-from sb3_meta.maml.policies import MlpPolicy
 from sb3_meta.ml3.losses import PolicyLoss, RegressionLoss
 from sb3_meta.ml3.meta_trainer import MetaLossTrainer
 from sb3_meta.ml3.policy import PolicyLossProblem, fit_policy
@@ -208,7 +208,7 @@ def policy_experiment(
         start.load_state_dict(state)
         results["task_loss_sgd"].append(fit_policy(start, env, None, task_loss_steps, inner_lr, task))
         for arch in test_architectures:
-            other = MlpPolicy(
+            other = ActorCriticPolicy(
                 env.observation_space, env.action_space, lambda _: 0.0, **{**policy_kwargs, "net_arch": list(arch)}
             )
             results["architectures"][tuple(arch)].append(fit_policy(other, env, loss, ml3_steps, inner_lr, task))

@@ -38,7 +38,6 @@ from sb3_meta.common.maml.functional import (
     policy_gradient_surrogate,
     stack_parameters,
 )
-from sb3_meta.maml.policies import MlpPolicy
 from sb3_meta.ml3.losses import LearnedLoss, PolicyLoss
 from sb3_meta.ml3.meta_trainer import MetaLossProblem
 from sb3_meta.vec_env import TaskVecEnv
@@ -130,7 +129,7 @@ class PolicyLossProblem(MetaLossProblem):
 
     def make_policy(self) -> ActorCriticPolicy:
         """A freshly initialised SB3 policy of this problem's architecture."""
-        return MlpPolicy(self.env.observation_space, self.env.action_space, lambda _: 0.0, **self.policy_kwargs)
+        return ActorCriticPolicy(self.env.observation_space, self.env.action_space, lambda _: 0.0, **self.policy_kwargs)
 
     def sample_tasks(self, n: int, rng: np.random.Generator) -> list[Any]:
         if self.train_tasks is None:

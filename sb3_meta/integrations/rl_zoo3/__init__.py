@@ -62,9 +62,11 @@ from sb3_meta.integrations.rl_zoo3.runs import (
     ZooRun,
     exponential_smoothing,
     find_run_folders,
+    import_gym_packages,
     learning_curve,
     load_zoo_run,
     run_folder,
+    run_folder_of,
 )
 
 __all__ = [
@@ -88,6 +90,7 @@ __all__ = [
     "default_config_path",
     "exponential_smoothing",
     "find_run_folders",
+    "import_gym_packages",
     "is_meta_algorithm",
     "learning_curve",
     "load_zoo_run",
@@ -95,6 +98,7 @@ __all__ = [
     "meta_algorithms",
     "register_algorithms",
     "run_folder",
+    "run_folder_of",
     "sample_meta_ppo_params",
     "sample_meta_trpo_params",
     "save_vec_normalize",

@@ -6,7 +6,9 @@ The folder is the zoo's (``<log folder>/<algo>/<env name>_<id>``) and is read wi
 
 from __future__ import annotations
 
+import argparse
 import csv
+import importlib
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -22,7 +24,16 @@ from sb3_meta.integrations.rl_zoo3.checks import ZooUsageError
 from sb3_meta.integrations.rl_zoo3.envs import make_zoo_meta_env
 from sb3_meta.integrations.rl_zoo3.registration import register_algorithms
 
-__all__ = ["ZooRun", "exponential_smoothing", "find_run_folders", "learning_curve", "load_zoo_run", "run_folder"]
+__all__ = [
+    "ZooRun",
+    "exponential_smoothing",
+    "find_run_folders",
+    "import_gym_packages",
+    "learning_curve",
+    "load_zoo_run",
+    "run_folder",
+    "run_folder_of",
+]
 
 
 class ZooRun:
@@ -136,6 +147,35 @@ def run_folder(log_folder: str | Path, algo: str, env_id: str, exp_id: int = 0) 
         if exp_id == 0:
             raise ZooUsageError(f"no run of {algo} on {env_id} in {log_path} (no {env_name}_<id> folder).")
     return Path(log_path) / f"{env_name}_{exp_id}"
+
+
+def import_gym_packages(modules: Sequence[str]) -> None:
+    """Import ``modules``, which register envs (the zoo's ``--gym-packages``); a :class:`ZooUsageError` names a failing one."""
+    for module in dict.fromkeys(modules):
+        try:
+            importlib.import_module(module)
+        except ImportError as error:
+            raise ZooUsageError(f"--gym-packages: cannot import {module!r} ({error}).") from error
+
+
+def run_folder_of(args: argparse.Namespace) -> ZooRun:
+    """The run that a command line's ``args`` name: ``args.folder``, or ``--algo --env -f --exp-id``.
+
+    ``--gym-packages`` are imported first (they register the run's env), then those the run was trained with.
+
+    :param args: parsed arguments with ``command``, ``folder``, ``algo``, ``env``, ``log_folder``, ``exp_id`` and
+        ``gym_packages``
+    """
+    if args.folder is None:
+        if not (args.algo and args.env):
+            raise ZooUsageError(f"{args.command} needs a run folder, or --algo and --env (with -f LOG_FOLDER, --exp-id).")
+        folder = run_folder(args.log_folder, args.algo, args.env, args.exp_id)
+    else:
+        folder = Path(args.folder)
+    import_gym_packages(args.gym_packages)
+    run = load_zoo_run(folder)
+    import_gym_packages(list(run.args.get("gym_packages") or []))
+    return run
 
 
 def find_run_folders(paths: Sequence[str | Path]) -> list[Path]:
