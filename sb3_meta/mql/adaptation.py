@@ -193,7 +193,7 @@ class ContextPolicy:
     ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
         """Actions for ``observation`` given the history ``state`` (default: an episode's first window)."""
         if state is None:
-            batch = np.asarray(observation).reshape(-1, *self.model.observation_space.shape)  # type: ignore[misc]
+            batch = np.asarray(observation).reshape(-1, *(self.model.observation_space.shape or ()))
             state = self.initial_state(batch)
         actions, _ = self.model.predict(observation, state=state, deterministic=deterministic)
         return actions, state
@@ -218,7 +218,7 @@ class _HistoryActor:
         policy = self.meta.policy
         if self.history is None:
             self.history = policy.initial_history(observations)
-        scaled = np.zeros((self.n_envs, *policy.action_space.shape), dtype=np.float32)  # type: ignore[misc]
+        scaled = np.zeros((self.n_envs, *(policy.action_space.shape or ())), dtype=np.float32)
         for model, members in self.groups.values():
             actions, _ = model.predict(observations[members], state=(self.history[members],), deterministic=True)
             scaled[members] = model.policy.scale_action(actions)

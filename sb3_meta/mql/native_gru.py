@@ -1,10 +1,8 @@
 """The final hidden state of a one-layer GRU, with a compiled CPU kernel for the recurrence.
 
-On CPU, ``nn.GRU`` over MQL's windows (batch 256, ``H = 20``, 15 units) is bound by the ~20 small tensor
-operations of each time step, forward and backward: they took about half of an MQL gradient step.
-:func:`gru_final_hidden` runs the recurrence in ``gru_kernel.c`` instead (one call forward, one backward;
-the input projections and the weight gradients stay single torch matrix products), with the same equations
-and results equal to ``nn.GRU``'s to float32 rounding (``tests/test_mql.py`` checks values and gradients).
+:func:`gru_final_hidden` runs the recurrence of ``nn.GRU`` in ``gru_kernel.c`` (one call forward, one backward;
+the input projections and the weight gradients stay single torch matrix products), with the same equations and
+results equal to ``nn.GRU``'s to float32 rounding.
 
 The kernel is compiled on first use with the system C compiler (``$CC``, else ``cc``) into
 ``$SB3_META_CACHE_DIR`` (default ``~/.cache/sb3_meta``), for the machine it runs on. Without a compiler,
