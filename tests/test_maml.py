@@ -4,11 +4,13 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
+from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 import sb3_meta
 from sb3_meta.common.evaluation import evaluate_adaptation
-from sb3_meta.common.maml.inner_loop import old_distributions
+from sb3_meta.common.maml.inner_loop import inner_loop, old_distributions
+from sb3_meta.common.meta_learner import run_meta_test
 from sb3_meta.maml import MetaPPO, MetaTRPO
 
 th.set_num_threads(1)
@@ -156,6 +158,52 @@ def test_adapt_leaves_meta_parameters_untouched():
     assert not np.allclose(adapted.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
     single, _ = adapted.predict(np.zeros(2, dtype=np.float32))
     assert single.shape == (2,)
+
+
+def test_a_training_iteration_adapts_at_the_training_step_sizes():
+    """Meta-training runs the meta-test loop, but with the trained step sizes, not the test-time ones."""
+    model = tiny_model(inner_steps=2, inner_lr=0.1, test_inner_lr=3.0)
+    batches, chain = sampled_batches(model)
+    assert len(batches) == 3 and len(chain) == 2 and model.num_timesteps == 0  # no callback: nothing counted
+    theta = {k: v.detach() for k, v in model.functional.parameters().items()}
+    expected, _ = inner_loop(model.functional, theta, batches[:-1], model.inner_step_sizes.step_sizes, create_graph=False)
+    at_test_sizes, _ = inner_loop(model.functional, theta, batches[:-1], model._test_step_sizes(), create_graph=False)
+    for step in range(2):
+        for name, value in chain[step].items():
+            th.testing.assert_close(value, expected[step][name])
+    assert not th.allclose(chain[1]["action_net.weight"], at_test_sizes[1]["action_net.weight"])
+
+
+def test_run_meta_test_hooks_count_steps_stop_and_adapt():
+    model = tiny_model()
+    tasks = model.env.sample_tasks(2, seed=1)
+    steps, adapted_rounds = [], []
+
+    def adapt(rounds):
+        adapted_rounds.append(len(rounds))
+        return model.adapt_to_episodes(rounds)
+
+    run = run_meta_test(model, model.env, tasks, 2, on_step=lambda dones, infos: steps.append(len(dones)) or True, adapt=adapt)
+    assert not run.stopped and len(run.rounds) == 3 and adapted_rounds == [1, 2]
+    assert sum(steps) == 3 * 2 * 2 * 10 and run.collect_time >= run.env_time > 0  # 3 rounds, 2 tasks x 2 episodes x 10
+    stopped = run_meta_test(model, model.env, tasks, 2, on_step=lambda dones, infos: False)
+    assert stopped.stopped and stopped.rounds == [] and len(stopped.policies) == 1
+
+
+def test_dump_logs_writes_sb3s_on_policy_keys(tmp_path):
+    model = tiny_model()
+    model.set_logger(configure(str(tmp_path), ["csv"]))
+    model.learn(80)
+    header = (tmp_path / "progress.csv").read_text().splitlines()[0].split(",")
+    expected = {"time/iterations", "time/fps", "time/time_elapsed", "time/total_timesteps", "meta/post_adaptation_return"}
+    assert expected <= set(header)
+
+
+def test_adapt_is_only_the_method():
+    env = sb3_meta.Navigation2DEnv(n_envs=2, seed=0, max_episode_steps=10)
+    with pytest.raises(TypeError, match="adapt"):
+        MetaTRPO("MlpPolicy", env, adapt="head")
+    assert callable(tiny_model(adapt_layers="head").adapt)
 
 
 def test_learn_counts_whole_meta_iterations():

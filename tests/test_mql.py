@@ -13,10 +13,12 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 import sb3_meta
 from sb3_meta.common.callbacks import MetaEvalCallback
 from sb3_meta.common.evaluation import evaluate_adaptation
+from sb3_meta.common.meta_learner import run_meta_test
 from sb3_meta.common.tasks import FiniteTaskDistribution, GoalTask, MetaEnvMixin
 from sb3_meta.mql import (
     MQL,
     ContextReplayBuffer,
+    MQLAdaptation,
     effective_sample_size,
     fit_logistic_regression,
     propensity_weights,
@@ -279,6 +281,22 @@ def test_adaptation_leaves_meta_model_untouched(trained):
     for name, param in trained.actor.named_parameters():
         assert th.equal(adapted.theta_meta.get(f"actor.{name}"), param)
     trained.learn(20, reset_num_timesteps=False)  # training goes on after adapting on the training env
+
+
+def test_mql_adaptation_is_an_object_over_the_model(trained):
+    """``MQLAdaptation(model)`` is what ``adapt_to_episodes`` runs: same seeds, same adapted model; the model is kept."""
+    run = run_meta_test(trained, trained.env, trained.env.sample_tasks(1, split="test", seed=0), 0)
+    episodes = run.rounds[0][0]
+    before = parameters(trained)
+    th.manual_seed(0), np.random.seed(0)
+    by_object = MQLAdaptation(trained).adapted_model(episodes)
+    th.manual_seed(0), np.random.seed(0)
+    by_contract = trained.adapt_to_episodes(run.rounds).models[0]
+    assert by_object is not trained and by_object.is_adapted and not trained.is_adapted
+    assert_same_parameters(parameters(by_object), parameters(by_contract))
+    assert_same_parameters(before, parameters(trained))
+    td3_context = navigation_model(adaptation=False)
+    assert MQLAdaptation(td3_context).adapted_model(episodes) is td3_context  # TD3-context does not adapt
 
 
 def test_fixed_proximal_coefficient(trained):

@@ -127,7 +127,7 @@ def test_native_vec_env_is_much_faster():
 
 
 def test_the_family_declares_its_native_vec_env():
-    from sb3_meta.maml.base import _default_n_envs
+    from sb3_meta.maml import MetaTRPO
     from sb3_meta.vec_env import make_meta_vec_env, native_vec_env
 
     assert Navigation2D.native_vec_env is Navigation2DVecEnv
@@ -135,4 +135,8 @@ def test_the_family_declares_its_native_vec_env():
     assert native_vec_env("sb3_meta/HalfCheetahDir-v0") is None and native_vec_env("sb3_meta/Nope-v0") is None
     assert isinstance(make_meta_vec_env("sb3_meta/Navigation2D-v0", n_envs=3).venv, Navigation2DVecEnv)
     assert isinstance(make_meta_vec_env("sb3_meta/Navigation2D-v0", n_envs=3, vec_env_cls=DummyVecEnv).venv, DummyVecEnv)
-    assert _default_n_envs("sb3_meta/Navigation2D-v0", 40) == 40 and _default_n_envs("sb3_meta/AntDir-v0", 40) == 1
+    # a vectorized family gets one sub-env per episode of a meta-iteration
+    model = MetaTRPO(
+        "MlpPolicy", "sb3_meta/Navigation2D-v0", meta_batch_size=2, episodes_per_task=3, policy_kwargs={"net_arch": [8]}
+    )
+    assert model.n_envs == 6
