@@ -161,11 +161,7 @@ def run_meta_test(
     else:
         episodes = learner.episodes_per_task if episodes is None else check_count("episodes", episodes)
     deterministic = learner.collect_deterministic if deterministic is None else deterministic
-    if adapt is None:
-
-        def adapt(rounds: Rounds) -> TaskPolicies:
-            return learner.adapt_to_episodes(rounds, inner_lr=inner_lr)
-
+    adapt_to = adapt or (lambda rounds: learner.adapt_to_episodes(rounds, inner_lr=inner_lr))
     run = MetaTestRun([], [learner.meta_policies(len(tasks))])
     for step in range(n_steps + 1):
         if step == n_steps and not collect_final:
@@ -181,5 +177,5 @@ def run_meta_test(
         run.rounds.append(collected[0])
         run.env_time += collected[1]
         if step < n_steps:
-            run.policies.append(adapt(run.rounds))
+            run.policies.append(adapt_to(run.rounds))
     return run
