@@ -163,6 +163,8 @@ def test_adapt_steps_take_any_integer_sequence():
     ]:
         with pytest.raises(ValueError, match=message):
             evaluate_adaptation(model, adapt_steps=bad, **kwargs)
+
+
 def _fixed_rounds(n_rounds: int, n_tasks: int = 2, seed: int = 0) -> list[list[list[Episode]]]:
     """``rounds[k][task]``: two made-up Navigation2D episodes of different lengths per task and round."""
     rng = np.random.default_rng(seed)

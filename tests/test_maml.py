@@ -4,10 +4,13 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
+from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 import sb3_meta
 from sb3_meta.common.evaluation import evaluate_adaptation
+from sb3_meta.common.maml.inner_loop import inner_loop, old_distributions
+from sb3_meta.common.meta_learner import run_meta_test
 from sb3_meta.maml import MetaPPO, MetaTRPO
 
 th.set_num_threads(1)
@@ -23,7 +26,7 @@ def tiny_model(algo=MetaTRPO, n_envs=4, horizon=10, **kwargs):
 
 def sampled_batches(model):
     model._env_time = model._collect_time = 0.0
-    return model.sample_adaptation(model.env.sample_tasks(model.meta_batch_size, seed=1))
+    return model._collect_iteration(model.env.sample_tasks(model.meta_batch_size, seed=1))
 
 
 def to_double(model, batches, chain):
@@ -36,7 +39,7 @@ def to_double(model, batches, chain):
 
 
 def meta_objective(model, batches, old_dists):
-    chain, shared = model.adapt_parameters(dict(model.functional.parameters()), batches[:-1], create_graph=True)
+    chain, shared = model._inner_loop(dict(model.functional.parameters()), batches[:-1], create_graph=True)
     return model.outer_objective(chain, shared, batches, old_dists)[0]
 
 
@@ -45,7 +48,7 @@ def test_second_order_meta_gradient_matches_finite_differences(inner_steps):
     model = tiny_model(inner_steps=inner_steps, inner_lr=0.5)
     batches, chain = sampled_batches(model)
     chain = to_double(model, batches, chain)
-    old = model._old_distributions(batches, chain)
+    old = old_distributions(model.functional, batches, chain)
     params = model.meta_parameters()
     gradient = th.autograd.grad(meta_objective(model, batches, old), params)
     rng = np.random.default_rng(0)
@@ -67,7 +70,7 @@ def test_second_order_meta_gradient_matches_finite_differences(inner_steps):
 def test_first_order_differs_from_second_order():
     model = tiny_model(inner_lr=0.5)
     batches, chain = sampled_batches(model)
-    old = model._old_distributions(batches, chain)
+    old = old_distributions(model.functional, batches, chain)
     params = model.meta_parameters()
     second = th.cat([g.reshape(-1) for g in th.autograd.grad(meta_objective(model, batches, old), params)])
     model.first_order = True
@@ -84,9 +87,9 @@ def test_kl_hessian_vector_product_matches_double_backward():
         model.cg_damping = 0.0
         batches, chain = sampled_batches(model)
         chain = to_double(model, batches, chain)
-        old = model._old_distributions(batches, chain)
+        old = old_distributions(model.functional, batches, chain)
         params = model.meta_parameters()
-        new_chain, shared = model.adapt_parameters(dict(model.functional.parameters()), batches[:-1], create_graph=True)
+        new_chain, shared = model._inner_loop(dict(model.functional.parameters()), batches[:-1], create_graph=True)
         _, kl = model.outer_objective(new_chain, shared, batches, old)
         grad_kl = flat_grad(kl, params, create_graph=True, retain_graph=True)
         vector = th.randn_like(grad_kl)
@@ -113,7 +116,7 @@ def test_anil_inner_loop_leaves_the_body_untouched():
 def test_learned_inner_lr_gets_gradients_and_survives_save_load(tmp_path):
     model = tiny_model(learn_inner_lr=True, inner_steps=2)
     batches, chain = sampled_batches(model)
-    old = model._old_distributions(batches, chain)
+    old = old_distributions(model.functional, batches, chain)
     (gradient,) = th.autograd.grad(meta_objective(model, batches, old), [model.inner_step_sizes.log_lrs])
     assert gradient.abs().sum() > 0 and gradient.shape == (2, len(model.functional.adapted_names))
     before = model.inner_step_sizes.log_lrs.detach().clone()
@@ -156,6 +159,52 @@ def test_adapt_leaves_meta_parameters_untouched():
     assert not np.allclose(adapted.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
     single, _ = adapted.predict(np.zeros(2, dtype=np.float32))
     assert single.shape == (2,)
+
+
+def test_a_training_iteration_adapts_at_the_training_step_sizes():
+    """Meta-training runs the meta-test loop, but with the trained step sizes, not the test-time ones."""
+    model = tiny_model(inner_steps=2, inner_lr=0.1, test_inner_lr=3.0)
+    batches, chain = sampled_batches(model)
+    assert len(batches) == 3 and len(chain) == 2 and model.num_timesteps == 0  # no callback: nothing counted
+    theta = {k: v.detach() for k, v in model.functional.parameters().items()}
+    expected, _ = inner_loop(model.functional, theta, batches[:-1], model.inner_step_sizes.step_sizes, create_graph=False)
+    at_test_sizes, _ = inner_loop(model.functional, theta, batches[:-1], model._test_step_sizes(), create_graph=False)
+    for step in range(2):
+        for name, value in chain[step].items():
+            th.testing.assert_close(value, expected[step][name])
+    assert not th.allclose(chain[1]["action_net.weight"], at_test_sizes[1]["action_net.weight"])
+
+
+def test_run_meta_test_hooks_count_steps_stop_and_adapt():
+    model = tiny_model()
+    tasks = model.env.sample_tasks(2, seed=1)
+    steps, adapted_rounds = [], []
+
+    def adapt(rounds):
+        adapted_rounds.append(len(rounds))
+        return model.adapt_to_episodes(rounds)
+
+    run = run_meta_test(model, model.env, tasks, 2, on_step=lambda dones, infos: steps.append(len(dones)) or True, adapt=adapt)
+    assert not run.stopped and len(run.rounds) == 3 and adapted_rounds == [1, 2]
+    assert sum(steps) == 3 * 2 * 2 * 10 and run.collect_time >= run.env_time > 0  # 3 rounds, 2 tasks x 2 episodes x 10
+    stopped = run_meta_test(model, model.env, tasks, 2, on_step=lambda dones, infos: False)
+    assert stopped.stopped and stopped.rounds == [] and len(stopped.policies) == 1
+
+
+def test_dump_logs_writes_sb3s_on_policy_keys(tmp_path):
+    model = tiny_model()
+    model.set_logger(configure(str(tmp_path), ["csv"]))
+    model.learn(80)
+    header = (tmp_path / "progress.csv").read_text().splitlines()[0].split(",")
+    expected = {"time/iterations", "time/fps", "time/time_elapsed", "time/total_timesteps", "meta/post_adaptation_return"}
+    assert expected <= set(header)
+
+
+def test_adapt_is_only_the_method():
+    env = sb3_meta.Navigation2DEnv(n_envs=2, seed=0, max_episode_steps=10)
+    with pytest.raises(TypeError, match="adapt"):
+        MetaTRPO("MlpPolicy", env, adapt="head")
+    assert callable(tiny_model(adapt_layers="head").adapt)
 
 
 def test_learn_counts_whole_meta_iterations():

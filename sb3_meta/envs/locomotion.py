@@ -120,7 +120,7 @@ class _CheetahVariant(HalfCheetahEnv):
         com = self.data.subtree_com[self._torso_id] if self._dynamics == "rllab" else self.data.xpos[self._torso_id]
         return np.concatenate([observation, com])
 
-    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:  # type: ignore[override]
         if self._dynamics == "gymnasium":
             return super().step(action)
         self.do_simulation(action, self.frame_skip)

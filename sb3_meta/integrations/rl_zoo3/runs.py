@@ -12,7 +12,9 @@ replay buffers (``.pkl``) are pickles, which can run code when they are loaded (
 
 from __future__ import annotations
 
+import argparse
 import csv
+import importlib
 import os
 import pickle
 import zipfile
@@ -36,11 +38,13 @@ __all__ = [
     "ZooRun",
     "exponential_smoothing",
     "find_run_folders",
+    "import_gym_packages",
     "learning_curve",
     "load_zoo_run",
     "plain_data",
     "read_run_yaml",
     "run_folder",
+    "run_folder_of",
     "write_run_yaml",
 ]
 
@@ -276,6 +280,35 @@ def run_folder(log_folder: str | Path, algo: str, env_id: str, exp_id: int = 0) 
         if exp_id == 0:
             raise ZooUsageError(f"no run of {algo} on {env_id} in {log_path} (no {env_name}_<id> folder).")
     return Path(log_path) / f"{env_name}_{exp_id}"
+
+
+def import_gym_packages(modules: Sequence[str]) -> None:
+    """Import ``modules``, which register envs (the zoo's ``--gym-packages``); a :class:`ZooUsageError` names a failing one."""
+    for module in dict.fromkeys(modules):
+        try:
+            importlib.import_module(module)
+        except ImportError as error:
+            raise ZooUsageError(f"--gym-packages: cannot import {module!r} ({error}).") from error
+
+
+def run_folder_of(args: argparse.Namespace) -> ZooRun:
+    """The run that a command line's ``args`` name: ``args.folder``, or ``--algo --env -f --exp-id``.
+
+    ``--gym-packages`` are imported first (they register the run's env), then those the run was trained with.
+
+    :param args: parsed arguments with ``command``, ``folder``, ``algo``, ``env``, ``log_folder``, ``exp_id`` and
+        ``gym_packages``
+    """
+    if args.folder is None:
+        if not (args.algo and args.env):
+            raise ZooUsageError(f"{args.command} needs a run folder, or --algo and --env (with -f LOG_FOLDER, --exp-id).")
+        folder = run_folder(args.log_folder, args.algo, args.env, args.exp_id)
+    else:
+        folder = Path(args.folder)
+    import_gym_packages(args.gym_packages)
+    run = load_zoo_run(folder)
+    import_gym_packages(list(run.args.get("gym_packages") or []))
+    return run
 
 
 def find_run_folders(paths: Sequence[str | Path]) -> list[Path]:
