@@ -443,3 +443,27 @@ def test_record_video_of_a_run_and_enjoy_without_a_display(tmp_path, capsys):
     matplotlib.use("Agg")
     assert main(["enjoy", str(run)]) == 2
     assert "enjoy needs a display" in single_error_line(capsys)
+
+
+@pytest.mark.parametrize("evaluator", ["--eval-freq", "yaml"])
+def test_a_run_ends_without_an_empty_log_row_or_a_second_final_evaluation(evaluator, tmp_path):
+    """The last evaluation dumps its own row once; rl_zoo3 calls on_training_end twice, the evaluator runs once."""
+    import warnings
+
+    import pandas as pd
+
+    command = zoo_train_command("meta_trpo", tmp_path)
+    if evaluator == "yaml":
+        at = command.index("--eval-freq")
+        del command[at : at + 2]
+    callback = "callback:[{'sb3_meta.MetaEvalCallback':{'n_tasks':2,'adapt_steps':[0,1],'eval_freq':1,'verbose':0}}]"
+    params = [*small_params("meta_trpo", keep_callback=True), callback] if evaluator == "yaml" else small_params("meta_trpo")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert main([*command, "-params", *params]) == 0
+    messages = [str(w.message) for w in caught]
+    assert not [m for m in messages if "empty key-value dict" in m or "progress.csv" in m], messages
+    progress = pd.read_csv(tmp_path / "meta_trpo" / "sb3_meta-Navigation2D-v0_1" / "progress.csv")
+    assert not progress.isna().all(axis=1).any(), progress
+    evaluations = progress.dropna(subset=["eval/return_1_steps"])["time/total_timesteps"].tolist()
+    assert evaluations == ([0, 800] if evaluator == "yaml" else [800])

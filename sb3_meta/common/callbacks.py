@@ -79,6 +79,7 @@ class MetaEvalCallback(BaseCallback):
         self.best_return = -np.inf
         self.results: list[tuple[int, AdaptationResult]] = []
         self._iterations = 0
+        self._evaluated_at: int | None = None
 
     def _on_step(self) -> bool:
         return True
@@ -89,7 +90,8 @@ class MetaEvalCallback(BaseCallback):
         self._iterations += 1
 
     def _on_training_end(self) -> None:
-        self.evaluate()
+        if self._evaluated_at != self.num_timesteps:  # once, however often it is called (rl_zoo3 calls it twice)
+            self.evaluate()
 
     def evaluate(self) -> AdaptationResult:
         """Run the protocol now, log it and keep the best model."""
@@ -106,6 +108,7 @@ class MetaEvalCallback(BaseCallback):
             inner_lr=self.inner_lr,
         )
         self.results.append((self.num_timesteps, result))
+        self._evaluated_at = self.num_timesteps
         for k in result.adapt_steps:
             self.logger.record(f"eval/return_{k}_steps", result.mean_return(k))
             self.logger.record(f"eval/success_{k}_steps", result.success_rate(k))

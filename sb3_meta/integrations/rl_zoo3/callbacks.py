@@ -94,7 +94,6 @@ class MetaZooEvalCallback(MetaEvalCallback):
             callback_on_new_best.parent = self
         self._default_steps = adapt_steps is None
         self._next_evaluation = eval_freq_timesteps
-        self._evaluated_at: int | None = None
 
     def _init_callback(self) -> None:
         if self._default_steps:
@@ -107,16 +106,10 @@ class MetaZooEvalCallback(MetaEvalCallback):
             self.evaluate()
             self._next_evaluation = (self.num_timesteps // self.eval_freq_timesteps + 1) * self.eval_freq_timesteps
 
-    def _on_training_end(self) -> None:
-        if self._evaluated_at != self.num_timesteps:
-            self.evaluate()
-            self.logger.dump(self.num_timesteps)  # training has dumped its last iteration: write this evaluation too
-
     def evaluate(self) -> AdaptationResult:
         # evaluate_adaptation copies the training env's VecNormalize statistics to the evaluation env first.
         best = self.best_return
         result = super().evaluate()
-        self._evaluated_at = self.num_timesteps
         if self.evaluations_path is not None:
             self._save_evaluations(self.evaluations_path)
         if self.best_return > best and self.callback_on_new_best is not None:

@@ -197,7 +197,11 @@ class MetaExperimentManager(ExperimentManager):
             logger = configure_logger(model.verbose, model.tensorboard_log, type(model).__name__)
             logger.output_formats.append(make_output_format("csv", self.save_path))
             model.set_logger(logger)
-        super().learn(model)
+        try:
+            super().learn(model)
+        finally:
+            if self.is_meta:
+                model.logger.close()  # progress.csv complete and closed before the model is saved
 
     def save_trained_model(self, model: BaseAlgorithm) -> None:
         """The zoo's save (sb3_meta saves models and replay buffers atomically), with ``vecnormalize.pkl`` atomic too."""
