@@ -50,7 +50,7 @@ def small_params(algo, keep_callback=False):
 def zoo_train_command(algo, log_folder, seed=0, extra=()):
     return [
         "train", "--algo", algo, "--env", NAVIGATION, "-n", "400", "--seed", str(seed), "--num-threads", "1",
-        "-f", str(log_folder), "--eval-freq", "400", "--eval-episodes", "2", "--save-freq", "400", *extra,
+        "-f", str(log_folder), "--eval-freq", "400", "--eval-tasks", "2", "--save-freq", "400", *extra,
     ]  # fmt: skip
 
 
@@ -139,7 +139,7 @@ def test_the_zoos_plot_scripts_read_our_runs(two_seeds):
         log = np.load(run / "evaluations.npz")
         mean_ = np.squeeze(log["results"].mean(axis=1))
         assert mean_.shape == log["timesteps"].shape and mean_.shape[0] >= 2  # the zoo skips a run with one evaluation
-        assert log["results"].shape[1] == 2  # --eval-episodes 2: two held-out tasks
+        assert log["results"].shape[1] == 2  # --eval-tasks 2: two held-out tasks
         assert log["ep_lengths"].shape == log["successes"].shape == log["results"].shape  # SB3's EvalCallback keys
         assert np.array_equal(log["results"], log["returns"][:, -1])  # scored after the most adaptation steps
         assert list(log["adapt_steps"]) == [0, 1] and log["returns"].shape[1:] == (2, 2)
@@ -218,7 +218,7 @@ def test_optimize_samples_our_hyperparameters(tmp_path, capsys):
     code = main(
         [
             *command, "-optimize", "--n-trials", "2", "--n-evaluations", "1", "--sampler", "random", "--pruner", "none",
-            "--eval-episodes", "2", "--no-optim-plots", "-params", *small_params("meta_ppo"),
+            "--eval-tasks", "2", "--eval-episodes", "1", "--no-optim-plots", "-params", *small_params("meta_ppo"),
         ]
     )  # fmt: skip
     out = capsys.readouterr().out
@@ -467,3 +467,29 @@ def test_a_run_ends_without_an_empty_log_row_or_a_second_final_evaluation(evalua
     assert not progress.isna().all(axis=1).any(), progress
     evaluations = progress.dropna(subset=["eval/return_1_steps"])["time/total_timesteps"].tolist()
     assert evaluations == ([0, 800] if evaluator == "yaml" else [800])
+
+
+def test_train_help_lists_the_zoos_flags_and_ours(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["train", "-h"])
+    assert exit_info.value.code == 0
+    out = capsys.readouterr().out
+    assert out.startswith("usage: python -m sb3_meta train")
+    for flag in ("--eval-freq", "--save-freq", "-params", "--eval-tasks", "--ray-workers", "--ray-address"):
+        assert f" {flag}" in out, flag
+    assert "--vec-env {dummy,subproc,ray}" in out
+    assert "episodes per held-out task" in " ".join(out.split())  # what --eval-episodes means for our algorithms
+    import rl_zoo3.train
+
+    assert rl_zoo3.train.argparse is argparse  # the zoo's module is left as it was
+
+
+def test_eval_tasks_and_eval_episodes_set_tasks_and_episodes_per_task(tmp_path, capsys):
+    command = zoo_train_command("meta_trpo", tmp_path, extra=["-params", *small_params("meta_trpo")])
+    command[command.index("--eval-tasks") + 1] = "3"
+    assert main([*command, "--eval-episodes", "1"]) == 0
+    assert "3 tasks x 1 episodes" in capsys.readouterr().out
+    evaluations = np.load(tmp_path / "meta_trpo" / "sb3_meta-Navigation2D-v0_1" / "evaluations.npz")
+    assert evaluations["returns"].shape[1:] == (2, 3)  # adaptation steps 0 and 1, three tasks
+    assert main([*command, "--eval-tasks", "0"]) == 2
+    assert "--eval-tasks must be at least 1" in single_error_line(capsys)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import optuna
@@ -55,6 +55,7 @@ class MetaZooEvalCallback(MetaEvalCallback):
     :param eval_freq_timesteps: env steps between evaluations
     :param n_tasks: held-out tasks per evaluation
     :param adapt_steps: numbers of inner steps to report (default: 0 to the model's ``inner_steps``)
+    :param episodes_per_task: episodes per task and adaptation step (default: the model's ``episodes_per_task``)
     :param best_model_save_path: folder of ``best_model.zip``
     :param log_path: folder of ``evaluations.npz``
     :param callback_on_new_best: runs when the best return improves
@@ -68,6 +69,7 @@ class MetaZooEvalCallback(MetaEvalCallback):
         eval_freq_timesteps: int,
         n_tasks: int = 5,
         adapt_steps: Sequence[int] | None = None,
+        episodes_per_task: int | None = None,
         best_model_save_path: str | None = None,
         log_path: str | None = None,
         callback_on_new_best: BaseCallback | None = None,
@@ -81,6 +83,7 @@ class MetaZooEvalCallback(MetaEvalCallback):
             split="test",
             n_tasks=n_tasks,
             adapt_steps=tuple(adapt_steps) if adapt_steps is not None else (0, 1),
+            episodes_per_task=episodes_per_task,
             eval_freq=1,
             seed=seed,
             best_model_save_path=best_model_save_path,
@@ -125,17 +128,22 @@ class MetaTrialEvalCallback(MetaZooEvalCallback):
 
     Same signature and attributes (``is_pruned``, ``last_mean_reward``, ``eval_idx``) as
     ``rl_zoo3.callbacks.TrialEvalCallback``, so the zoo's ``ExperimentManager.objective`` builds and reads it;
-    training stops once the trial is pruned.
+    training stops once the trial is pruned. The zoo passes its ``--eval-episodes`` as ``n_eval_episodes``: a
+    subclass whose :attr:`meta_test` sets ``n_tasks`` and ``episodes_per_task`` (as ``MetaExperimentManager`` makes
+    from ``--eval-tasks`` and ``--eval-episodes``) measures with those instead.
 
     :param eval_env: the evaluation env (test split)
     :param trial: the Optuna trial
-    :param n_eval_episodes: held-out tasks per evaluation
+    :param n_eval_episodes: held-out tasks per evaluation, unless :attr:`meta_test` sets ``n_tasks``
     :param eval_freq: steps of the training VecEnv between evaluations (each ``n_envs`` env steps)
     :param deterministic: unused: the learner says how the meta-test protocol acts (MAML samples, for its inner step)
     :param verbose: 1 prints each evaluation's table
     :param best_model_save_path: folder of ``best_model.zip``
     :param log_path: folder of ``evaluations.npz``
     """
+
+    #: ``n_tasks`` / ``episodes_per_task`` of the meta-test, set by a subclass (empty: ``n_eval_episodes`` tasks)
+    meta_test: ClassVar[dict[str, Any]] = {}
 
     def __init__(
         self,
@@ -151,7 +159,8 @@ class MetaTrialEvalCallback(MetaZooEvalCallback):
         super().__init__(
             eval_env,
             eval_freq_timesteps=eval_freq,
-            n_tasks=n_eval_episodes,
+            n_tasks=self.meta_test.get("n_tasks", n_eval_episodes),
+            episodes_per_task=self.meta_test.get("episodes_per_task"),
             best_model_save_path=best_model_save_path,
             log_path=log_path,
             verbose=verbose,

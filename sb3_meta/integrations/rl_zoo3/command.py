@@ -7,6 +7,7 @@ import contextlib
 import importlib
 import os
 import sys
+import types
 from collections.abc import Iterator, Sequence
 from typing import Any
 
@@ -14,7 +15,7 @@ import rl_zoo3.train
 
 from sb3_meta.integrations.rl_zoo3.checks import ZooUsageError, check_algo, check_env_id
 from sb3_meta.integrations.rl_zoo3.manager import MetaExperimentManager
-from sb3_meta.integrations.rl_zoo3.registration import register_algorithms
+from sb3_meta.integrations.rl_zoo3.registration import meta_algorithms, register_algorithms
 
 __all__ = ["train"]
 
@@ -32,40 +33,118 @@ def _train_arguments(argv: Sequence[str]) -> argparse.Namespace:
     return args
 
 
-def _ray_options(argv: list[str]) -> tuple[list[str], dict[str, Any] | None]:
-    """Take ``--vec-env ray``, ``--ray-address`` and ``--ray-workers`` out of ``argv`` (the zoo's parser knows none)."""
+#: Help of the zoo's flags whose meaning sb3_meta's algorithms extend (the zoo's own algorithms keep the zoo's).
+_ZOO_FLAG_HELP = {
+    "--vec-env": "VecEnv type: the zoo's dummy or subproc, or ray (sb3_meta's algorithms: the training env's sub-envs "
+    "in Ray actors, see --ray-workers and --ray-address)",
+    "--eval-episodes": "Number of episodes to use for evaluation (sb3_meta's algorithms: episodes per held-out task "
+    "and adaptation step, default the model's episodes_per_task; --eval-tasks sets the number of tasks)",
+}
+
+
+class _TrainArgumentParser(argparse.ArgumentParser):
+    """The parser ``rl_zoo3.train.train()`` builds, with sb3_meta's flags in its help and usage.
+
+    The zoo adds its flags as usual; this adds ``ray`` to ``--vec-env``'s choices, says what ``--eval-episodes``
+    means for sb3_meta's algorithms, and adds a group with ``--eval-tasks``, ``--ray-workers`` and ``--ray-address``
+    (:func:`_sb3_meta_options` takes them out of the command line before the zoo parses it).
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("prog", "python -m sb3_meta train")
+        kwargs.setdefault(
+            "description",
+            "rl-baselines3-zoo's training command with sb3_meta's algorithms registered "
+            f"({', '.join(meta_algorithms())}); their hyperparameters come from sb3_meta/zoo_configs/<algo>.yml.",
+        )
+        super().__init__(*args, **kwargs)
+        self._has_sb3_meta_flags = False
+
+    def parse_known_args(self, args: Any = None, namespace: Any = None) -> Any:
+        if not self._has_sb3_meta_flags:  # after the zoo's flags, in the usage line and the help
+            self._add_sb3_meta_flags()
+        return super().parse_known_args(args, namespace)
+
+    def _add_sb3_meta_flags(self) -> None:
+        self._has_sb3_meta_flags = True
+        group = self.add_argument_group("sb3_meta", "flags of sb3_meta's algorithms (the zoo's own algorithms ignore them)")
+        group.add_argument(
+            "--eval-tasks",
+            type=int,
+            default=5,
+            help="held-out tasks per meta-test evaluation (--eval-freq); each is adapted to and scored after "
+            "every adaptation step (default: 5)",
+        )
+        group.add_argument(
+            "--ray-workers",
+            type=int,
+            help="with --vec-env ray: Ray actors the sub-envs are spread over (default: one per CPU)",
+        )
+        group.add_argument(
+            "--ray-address", help="with --vec-env ray: the Ray cluster to join (e.g. auto; default: a local Ray instance)"
+        )
+
+    def add_argument(self, *args: Any, **kwargs: Any) -> Any:
+        flag = next((name for name in args if name in _ZOO_FLAG_HELP), None)
+        if flag is not None:
+            kwargs["help"] = _ZOO_FLAG_HELP[flag]
+            if flag == "--vec-env":
+                kwargs["choices"] = [*kwargs.get("choices", []), "ray"]
+        return super().add_argument(*args, **kwargs)
+
+
+def _sb3_meta_options(argv: list[str]) -> tuple[list[str], dict[str, Any]]:
+    """Take sb3_meta's flags out of ``argv``: the rest for the zoo's parser and the settings of the run's manager.
+
+    ``--vec-env ray`` (with ``--ray-address``, ``--ray-workers``) becomes ``ray_options``, ``--eval-tasks`` becomes
+    ``eval_tasks``; ``eval_freq_given`` / ``eval_episodes_given`` say whether those zoo flags were on the command line.
+    """
     parser = argparse.ArgumentParser(add_help=False)
     parser.add_argument("--vec-env", default="dummy")
     parser.add_argument("--ray-address")
     parser.add_argument("--ray-workers", type=int)
+    parser.add_argument("--eval-tasks", type=int, default=5)
     args, rest = parser.parse_known_args(argv)
+    if args.vec_env != "ray":
+        rest = [*rest, "--vec-env", args.vec_env] if args.vec_env != "dummy" else rest
+    settings: dict[str, Any] = {
+        "eval_freq_given": any(arg == "--eval-freq" or arg.startswith("--eval-freq=") for arg in argv),
+        "eval_episodes_given": any(arg == "--eval-episodes" or arg.startswith("--eval-episodes=") for arg in argv),
+    }
+    if args.eval_tasks < 1:
+        raise ZooUsageError(f"--eval-tasks must be at least 1 (held-out tasks per evaluation), got {args.eval_tasks}.")
+    settings["eval_tasks"] = args.eval_tasks
     if args.vec_env != "ray":
         if args.ray_address or args.ray_workers:
             raise ZooUsageError("--ray-address and --ray-workers go with --vec-env ray.")
-        return argv, None
+        return rest, settings
     if args.ray_workers is not None and args.ray_workers < 1:
         raise ZooUsageError(f"--ray-workers must be at least 1, got {args.ray_workers}.")
     options: dict[str, Any] = {"address": args.ray_address}
     if args.ray_workers is not None:
         options["num_workers"] = args.ray_workers
-    return rest, options
+    settings["ray_options"] = options
+    return rest, settings
 
 
 @contextlib.contextmanager
-def _zoo_running(argv: Sequence[str], ray_options: dict[str, Any] | None = None) -> Iterator[None]:
-    """``rl_zoo3.train.train()`` reads ``sys.argv`` and builds ``rl_zoo3.train.ExperimentManager``: set both."""
-    original_argv, original_manager = sys.argv, rl_zoo3.train.ExperimentManager
+def _zoo_running(argv: Sequence[str], settings: dict[str, Any]) -> Iterator[None]:
+    """``rl_zoo3.train.train()`` reads ``sys.argv``, builds its parser with ``argparse.ArgumentParser`` and then
+    ``rl_zoo3.train.ExperimentManager``: set the three (``settings`` become the manager's class attributes)."""
+    original_argv, original_manager, original_argparse = sys.argv, rl_zoo3.train.ExperimentManager, rl_zoo3.train.argparse
     sys.argv = ["python -m sb3_meta train", *argv]
-    settings: dict[str, Any] = {"eval_freq_given": any(arg == "--eval-freq" or arg.startswith("--eval-freq=") for arg in argv)}
-    if ray_options is not None:
-        settings["ray_options"] = ray_options
     manager: type = type("MetaExperimentManager", (MetaExperimentManager,), settings)
+    parser_module = types.ModuleType("argparse")
+    parser_module.__dict__.update(vars(argparse))
+    parser_module.ArgumentParser = _TrainArgumentParser  # type: ignore[attr-defined]
     rl_zoo3.train.ExperimentManager = manager  # type: ignore[misc, assignment]
+    rl_zoo3.train.argparse = parser_module  # type: ignore[attr-defined]
     try:
         yield
     finally:
         sys.argv = original_argv
         rl_zoo3.train.ExperimentManager = original_manager  # type: ignore[misc]
+        rl_zoo3.train.argparse = original_argparse  # type: ignore[attr-defined]
 
 
 def train(argv: Sequence[str]) -> None:
@@ -73,7 +152,10 @@ def train(argv: Sequence[str]) -> None:
 
     Every zoo flag keeps its meaning (``-n``, ``--seed``, ``-f``, ``-conf``, ``--eval-freq``, ``--save-freq``,
     ``-params``, ``-optimize``...), and ``--vec-env ray`` (with ``--ray-address ADDRESS``, ``--ray-workers N``) puts the
-    training env's sub-envs in Ray actors (:class:`~sb3_meta.vec_env.RayVecEnv`). Without ``-conf``, sb3_meta's
+    training env's sub-envs in Ray actors (:class:`~sb3_meta.vec_env.RayVecEnv`). For sb3_meta's algorithms the
+    meta-test evaluation (``--eval-freq``, ``-optimize``) adapts to ``--eval-tasks`` held-out tasks (default 5) with
+    ``--eval-episodes`` episodes per task and step (default: the model's ``episodes_per_task``). ``-h`` lists the
+    zoo's flags and these. Without ``-conf``, sb3_meta's
     algorithms read ``sb3_meta/zoo_configs/<algo>.yml``
     (:func:`~sb3_meta.integrations.rl_zoo3.registration.default_config_path`), the zoo's own algorithms the zoo's
     files; :class:`MetaExperimentManager` checks the block before anything is built.
@@ -82,7 +164,7 @@ def train(argv: Sequence[str]) -> None:
     :raises ZooUsageError: unknown algorithm or env id, missing hyperparameter file or block, a key the
         algorithm does not accept, a missing ``--trained-agent``
     """
-    argv, ray_options = _ray_options(list(argv))
+    argv, settings = _sb3_meta_options(list(argv))
     args = _train_arguments(argv)
     if args.n_timesteps == 0 or args.n_timesteps < -1:
         raise ZooUsageError(f"-n/--n-timesteps must be a positive number of env steps, got {args.n_timesteps}.")
@@ -95,5 +177,5 @@ def train(argv: Sequence[str]) -> None:
         check_env_id(args.env, check_algo(args.algo))
         if args.trained_agent and not (args.trained_agent.endswith(".zip") and os.path.isfile(args.trained_agent)):
             raise ZooUsageError(f"--trained-agent {args.trained_agent} is not a saved model (.zip file).")
-    with _zoo_running(argv, ray_options):
+    with _zoo_running(argv, settings):
         rl_zoo3.train.train()

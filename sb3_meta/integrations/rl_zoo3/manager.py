@@ -11,7 +11,8 @@ against the constructor before anything is built. For sb3_meta's:
   ``VecNormalize`` and frame stacking. The evaluation env has ``--n-eval-envs`` sub-envs when above 1, else as
   many as the training env (the meta-test protocol batches its tasks over them).
 * **Evaluation.** ``--eval-freq`` runs the meta-test protocol
-  (:class:`~sb3_meta.integrations.rl_zoo3.callbacks.MetaZooEvalCallback`) instead of the zoo's ``EvalCallback``;
+  (:class:`~sb3_meta.integrations.rl_zoo3.callbacks.MetaZooEvalCallback`) instead of the zoo's ``EvalCallback``,
+  on ``--eval-tasks`` held-out tasks with ``--eval-episodes`` episodes per task and step (given; else the model's);
   ``-optimize`` scores a trial with it (the zoo's ``objective``, with
   :class:`~sb3_meta.integrations.rl_zoo3.callbacks.MetaTrialEvalCallback` as its ``TrialEvalCallback``).
 * **Logs.** A ``progress.csv`` in the run folder (one row per meta-iteration), next to stdout and TensorBoard.
@@ -77,6 +78,15 @@ class MetaExperimentManager(ExperimentManager):
     ray_options: dict[str, Any] | None = None
     #: whether ``--eval-freq`` was on the command line (it then replaces a YAML ``MetaEvalCallback``)
     eval_freq_given: bool = False
+    #: held-out tasks per meta-test evaluation (``--eval-tasks``)
+    eval_tasks: int = 5
+    #: whether ``--eval-episodes`` was on the command line (episodes per task; else the model's ``episodes_per_task``)
+    eval_episodes_given: bool = False
+
+    @property
+    def eval_episodes_per_task(self) -> int | None:
+        """Episodes per held-out task and adaptation step of the meta-test (``None``: the model's ``episodes_per_task``)."""
+        return self.n_eval_episodes if self.eval_episodes_given else None
 
     @property
     def is_meta(self) -> bool:
@@ -184,7 +194,8 @@ class MetaExperimentManager(ExperimentManager):
                 MetaZooEvalCallback(
                     self.create_envs(self.n_eval_envs, eval_env=True),  # type: ignore[arg-type]
                     eval_freq_timesteps=self.eval_freq,
-                    n_tasks=self.n_eval_episodes,
+                    n_tasks=self.eval_tasks,
+                    episodes_per_task=self.eval_episodes_per_task,
                     best_model_save_path=self.save_path,
                     log_path=self.save_path,
                     callback_on_new_best=SaveVecNormalizeCallback(save_freq=1, save_path=self.params_path),
@@ -221,8 +232,11 @@ class MetaExperimentManager(ExperimentManager):
             return
         # The zoo's objective builds `TrialEvalCallback` by its module-level name; for the study's duration that
         # name is the meta-test protocol's version (same signature and attributes).
+        # Its `n_eval_episodes` argument is --eval-episodes; the tasks and episodes per task are the run's.
         zoo_callback = rl_zoo3.exp_manager.TrialEvalCallback
-        rl_zoo3.exp_manager.TrialEvalCallback = MetaTrialEvalCallback  # type: ignore[misc, assignment]
+        settings = {"n_tasks": self.eval_tasks, "episodes_per_task": self.eval_episodes_per_task}
+        trial_callback = type("MetaTrialEvalCallback", (MetaTrialEvalCallback,), {"meta_test": settings})
+        rl_zoo3.exp_manager.TrialEvalCallback = trial_callback  # type: ignore[misc, assignment]
         try:
             super().hyperparameters_optimization()
         finally:
