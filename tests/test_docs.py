@@ -70,10 +70,22 @@ def test_the_task_distribution_guide_runs_as_written():
     pytest.importorskip("mujoco")
     guide = ROOT / "docs" / "guide" / "task_distributions.md"
     blocks = re.findall(r"```python\n(.*?)```", guide.read_text(), flags=re.S)
-    assert len(blocks) == 2
+    assert len(blocks) == 3  # the third, MetaWorld's own ids: test_the_metaworld_ids_block_runs_as_written
     namespace: dict = {}
-    for index, block in enumerate(blocks):
+    for index, block in enumerate(blocks[:2]):
         exec(compile(block, f"{guide}:block{index}", "exec"), namespace)
     assert len(namespace["tasks"]) == 4 and namespace["env"].num_envs == 4
     episodes = namespace["env"].episodes_by_task()
     assert set(episodes) == set(namespace["tasks"]) and all(len(e) >= 1 for e in episodes.values())
+
+
+@pytest.mark.slow  # MetaWorld builds ML1 twice (its env and the adapter's): ~20 s on a busy machine
+def test_the_metaworld_ids_block_runs_as_written():
+    pytest.importorskip("metaworld")
+    guide = ROOT / "docs" / "guide" / "task_distributions.md"
+    block = re.findall(r"```python\n(.*?)```", guide.read_text(), flags=re.S)[2]
+    namespace: dict = {}
+    exec(compile(block, f"{guide}:block2", "exec"), namespace)
+    env = namespace["model"].get_env()
+    assert env.num_envs == 2 and env.split == "train" and len(env.sample_tasks(50, "test")) == 50
+    env.close()

@@ -1,6 +1,7 @@
 """Task-sampling VecEnvs."""
 
 from sb3_meta.vec_env.make import as_task_vec_env, make_meta_vec_env, native_vec_env
+from sb3_meta.vec_env.metaworld_ids import is_metaworld_env, metaworld_task_vec_env
 from sb3_meta.vec_env.ray_vec_env import RayVecEnv
 from sb3_meta.vec_env.task_vec_env import EpisodeRecord, TaskVecEnv, check_meta_vec_env, get_task_vec_env
 
@@ -11,6 +12,8 @@ __all__ = [
     "as_task_vec_env",
     "check_meta_vec_env",
     "get_task_vec_env",
+    "is_metaworld_env",
     "make_meta_vec_env",
+    "metaworld_task_vec_env",
     "native_vec_env",
 ]

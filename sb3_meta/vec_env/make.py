@@ -26,6 +26,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper,
 
 from sb3_meta.common.checks import check_count
 from sb3_meta.common.tasks import is_meta_env
+from sb3_meta.vec_env.metaworld_ids import gymnasium_vector_env_hint, is_metaworld_env, metaworld_task_vec_env
 from sb3_meta.vec_env.task_vec_env import TaskVecEnv, check_meta_vec_env
 
 __all__ = ["as_task_vec_env", "make_meta_vec_env", "native_vec_env"]
@@ -132,7 +133,9 @@ def make_meta_vec_env(
 def as_task_vec_env(env: Any, n_envs: int | None, seed: int | None) -> TaskVecEnv:
     """Turn what the user passed (a TaskVecEnv, an env id, a VecEnv of MetaEnvs or a MetaEnv) into a TaskVecEnv.
 
-    Anything else raises a ``TypeError`` naming the MetaEnv protocol.
+    An env of MetaWorld's own ids (``gym.make_vec("Meta-World/ML1-train", ...)``) becomes the benchmark's
+    TaskVecEnv (:func:`~sb3_meta.vec_env.metaworld_ids.metaworld_task_vec_env`). Anything else raises a
+    ``TypeError`` naming the MetaEnv protocol (for another gymnasium ``VectorEnv``: the line that converts it).
     """
     if isinstance(env, TaskVecEnv):
         return env
@@ -149,6 +152,11 @@ def as_task_vec_env(env: Any, n_envs: int | None, seed: int | None) -> TaskVecEn
             )
     if isinstance(env, str):
         return make_meta_vec_env(env, n_envs=n_envs or 1, seed=seed)
+    if is_metaworld_env(env):  # MetaWorld's own ids, e.g. gym.make_vec("Meta-World/ML1-train", ...): as many sub-envs
+        vectorized = isinstance(env, (VecEnv, gym.vector.VectorEnv))
+        return metaworld_task_vec_env(env, n_envs=None if vectorized else n_envs, seed=seed)
+    if isinstance(env, gym.vector.VectorEnv):
+        raise TypeError(gymnasium_vector_env_hint(env))
     if isinstance(env, VecEnv):
         check_meta_vec_env(env)
         return TaskVecEnv(env, seed=seed)
