@@ -9,6 +9,8 @@
   and plots it (``--metaworld`` adds MetaWorld's own evaluation for ML benchmarks).
 * ``plot`` draws learning curves of run folders, mean ± std across seeds (or rliable's IQM with ``--rliable``).
 * ``record-video`` / ``enjoy`` render a run's meta-policy and adapted policies on a held-out task (:mod:`sb3_meta.watch`).
+* ``zoo SCRIPT`` runs rl-baselines3-zoo's own ``enjoy``, ``record_video``, ``push_to_hub`` or ``load_from_hub`` with
+  sb3_meta's algorithms registered (they play the meta-policy without adaptation).
 
 Bad input (unknown algorithm or env id, a key the algorithm does not accept, a missing run folder...)
 gets one ``error:`` line on stderr and exit status 2.
@@ -160,6 +162,12 @@ def _zoo() -> Any:
 def train(args: argparse.Namespace, zoo_argv: Sequence[str]) -> int:
     """rl-baselines3-zoo's training command with sb3_meta's algorithms registered."""
     _zoo().train(zoo_argv)
+    return 0
+
+
+def zoo_script(args: argparse.Namespace, script_argv: Sequence[str]) -> int:
+    """rl-baselines3-zoo's own scripts (``enjoy``, ``record_video``, ``push_to_hub``, ``load_from_hub``) on our runs."""
+    _zoo().run_zoo_script(script_argv)
     return 0
 
 
@@ -390,6 +398,13 @@ def build_parser() -> argparse.ArgumentParser:
         description="rl_zoo3.train with sb3_meta's algorithms registered; hyperparameters from sb3_meta/zoo_configs/.",
     )
     train_parser.set_defaults(func=train)
+    zoo_parser = commands.add_parser(
+        "zoo",
+        add_help=False,
+        help="rl-baselines3-zoo's own scripts with sb3_meta's algorithms: zoo enjoy | record_video | push_to_hub | "
+        "load_from_hub ARGS (the meta-policy without adaptation)",
+    )
+    zoo_parser.set_defaults(func=zoo_script)
 
     evaluate_parser = commands.add_parser("evaluate", help="meta-test a model folder written by `train`")
     add_run_arguments(evaluate_parser)
@@ -462,6 +477,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "train":
             return train(args, argv[argv.index("train") + 1 :])
+        if args.command == "zoo":
+            return zoo_script(args, argv[argv.index("zoo") + 1 :])
         if unknown:
             parser.error(f"unrecognized arguments: {' '.join(unknown)}")
         return int(args.func(args))

@@ -493,3 +493,61 @@ def test_eval_tasks_and_eval_episodes_set_tasks_and_episodes_per_task(tmp_path, 
     assert evaluations["returns"].shape[1:] == (2, 3)  # adaptation steps 0 and 1, three tasks
     assert main([*command, "--eval-tasks", "0"]) == 2
     assert "--eval-tasks must be at least 1" in single_error_line(capsys)
+
+
+def test_the_zoos_own_enjoy_plays_our_runs(two_seeds, capsys):
+    argv = ["zoo", "enjoy", "--algo", "meta_trpo", "--env", NAVIGATION, "-f", str(two_seeds), "--no-render", "-n", "120"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "sb3_meta-Navigation2D-v0_2/sb3_meta-Navigation2D-v0.zip" in out and "Episode Reward:" in out
+    assert main(["zoo", "train"]) == 2
+    assert "training is `python -m sb3_meta train`" in single_error_line(capsys)
+
+
+def test_the_zoos_push_to_hub_and_load_from_hub_take_our_runs(two_seeds, tmp_path, monkeypatch, capsys):
+    """rl_zoo3's push_to_hub packages a run (the Hub client mocked: nothing leaves the machine), load_from_hub unpacks
+    it into a run folder, which evaluate meta-tests."""
+    import huggingface_hub
+    import huggingface_sb3
+    from requests.exceptions import HTTPError
+
+    uploads = []
+
+    class OfflineHub:  # the HfApi methods rl_zoo3.push_to_hub calls
+        def __init__(self, *args, **kwargs):
+            pass
+
+        def create_repo(self, repo_id, **kwargs):
+            return f"https://huggingface.co/{repo_id}"
+
+        def snapshot_download(self, repo_id, local_dir):
+            pathlib.Path(local_dir).mkdir(parents=True, exist_ok=True)
+
+        def upload_folder(self, repo_id, folder_path, commit_message):
+            uploads.append((repo_id, pathlib.Path(folder_path)))
+
+    def offline_download(repo_id, filename):
+        path = pathlib.Path(uploads[-1][1], filename)
+        if not path.is_file():
+            raise HTTPError(f"404: {filename}")  # what the Hub answers for a file the repo lacks
+        return str(path)
+
+    monkeypatch.setattr(huggingface_hub, "HfApi", OfflineHub)
+    monkeypatch.setattr(huggingface_sb3, "load_from_hub", offline_download)
+    monkeypatch.chdir(tmp_path)  # push_to_hub stages the repo in ./hub
+    common = ["--algo", "meta_trpo", "--env", NAVIGATION]
+    assert main(["zoo", "push_to_hub", *common, "-f", str(two_seeds), "--no-render", "-orga", "someone"]) == 0
+    repo_id, staged = uploads[-1]
+    assert repo_id == "someone/meta_trpo-sb3_meta-Navigation2D-v0"
+    assert {"README.md", "config.yml", "args.yml", "meta_trpo-sb3_meta-Navigation2D-v0.zip"} <= {
+        p.name for p in staged.iterdir()
+    }
+    assert "**MetaTRPO** Agent playing **sb3_meta/Navigation2D-v0**" in (staged / "README.md").read_text()
+
+    downloads = tmp_path / "downloads"
+    assert main(["zoo", "load_from_hub", *common, "-f", str(downloads), "-orga", "someone"]) == 0
+    run = downloads / "meta_trpo" / "sb3_meta-Navigation2D-v0_1"
+    assert (run / "sb3_meta-Navigation2D-v0.zip").is_file()
+    capsys.readouterr()
+    assert main(["evaluate", str(run), "--n-tasks", "2", "--plot", ""]) == 0
+    assert "meta_trpo on sb3_meta/Navigation2D-v0" in capsys.readouterr().out

@@ -10,7 +10,8 @@ samplers to ``rl_zoo3.hyperparams_opt``; :func:`train` runs the zoo's own ``rl_z
 * :mod:`.manager`: :class:`MetaExperimentManager` (config files, env, evaluation, CSV log, trial objective).
 * :mod:`.envs`: the training env (sub-envs -> TaskVecEnv -> the zoo's wrappers); :mod:`.callbacks`: the meta-test
   protocol on the zoo's clock, ``evaluations.npz`` with SB3's keys, Optuna trial reports.
-* :mod:`.runs`: a run folder read back (settings, models, env, learning curves); :mod:`.command`: :func:`train`.
+* :mod:`.runs`: a run folder read back (settings, models, env, learning curves); :mod:`.command`: :func:`train`
+  and :func:`run_zoo_script` (the zoo's own ``enjoy``, ``record_video``, ``push_to_hub``, ``load_from_hub``).
 
 A YAML block holds the zoo's keys (``n_timesteps`` in env steps, pre- and post-adaptation; ``n_envs``,
 ``policy``, ``policy_kwargs``, ``env_kwargs``, ``normalize``, ``callback``, ``frame_stack``...) and the
@@ -40,7 +41,7 @@ from sb3_meta.integrations.rl_zoo3.checks import (
     check_hyperparameters,
     constructor_parameters,
 )
-from sb3_meta.integrations.rl_zoo3.command import train
+from sb3_meta.integrations.rl_zoo3.command import ZOO_SCRIPTS, run_zoo_script, train
 from sb3_meta.integrations.rl_zoo3.envs import make_zoo_meta_env, save_vec_normalize
 from sb3_meta.integrations.rl_zoo3.hyperparams_opt import (
     HYPERPARAMS_CONVERTER,
@@ -73,6 +74,7 @@ __all__ = [
     "HYPERPARAMS_SAMPLER",
     "ZOO_ALGOS",
     "ZOO_KEYS",
+    "ZOO_SCRIPTS",
     "EnvironmentName",
     "MetaExperimentManager",
     "MetaTrialEvalCallback",
@@ -95,6 +97,7 @@ __all__ = [
     "meta_algorithms",
     "register_algorithms",
     "run_folder",
+    "run_zoo_script",
     "sample_meta_ppo_params",
     "sample_meta_trpo_params",
     "save_vec_normalize",

@@ -6,8 +6,10 @@ import argparse
 import contextlib
 import importlib
 import os
+import runpy
 import sys
 import types
+import warnings
 from collections.abc import Iterator, Sequence
 from typing import Any
 
@@ -17,7 +19,7 @@ from sb3_meta.integrations.rl_zoo3.checks import ZooUsageError, check_algo, chec
 from sb3_meta.integrations.rl_zoo3.manager import MetaExperimentManager
 from sb3_meta.integrations.rl_zoo3.registration import meta_algorithms, register_algorithms
 
-__all__ = ["train"]
+__all__ = ["ZOO_SCRIPTS", "run_zoo_script", "train"]
 
 
 def _train_arguments(argv: Sequence[str]) -> argparse.Namespace:
@@ -179,3 +181,61 @@ def train(argv: Sequence[str]) -> None:
             raise ZooUsageError(f"--trained-agent {args.trained_agent} is not a saved model (.zip file).")
     with _zoo_running(argv, settings):
         rl_zoo3.train.train()
+
+
+#: rl-baselines3-zoo's scripts that ``python -m sb3_meta zoo SCRIPT`` runs with sb3_meta's algorithms registered
+#: (``train`` is ``python -m sb3_meta train``).
+ZOO_SCRIPTS = ("enjoy", "record_video", "push_to_hub", "load_from_hub")
+
+
+def run_zoo_script(argv: Sequence[str]) -> None:
+    """``python -m sb3_meta zoo SCRIPT ARGS``: rl_zoo3's own ``SCRIPT`` (``python -m rl_zoo3.SCRIPT ARGS``) on our runs.
+
+    The zoo's scripts build ``--algo``'s choices from ``rl_zoo3.ALGOS`` when they start, before their
+    ``--gym-packages`` are imported: this registers sb3_meta's algorithms and env ids
+    (:func:`~sb3_meta.integrations.rl_zoo3.registration.register_algorithms`) and then runs the script as
+    ``python -m`` would, with ``ARGS`` as its command line. ``enjoy``, ``record_video`` and ``push_to_hub``'s
+    evaluation and replay play the meta-policy as it is, without adaptation (the "after 0 steps" policy): the
+    adapted policies are ``python -m sb3_meta record-video`` and ``evaluate``'s.
+
+    :param argv: the script's name (one of :data:`ZOO_SCRIPTS`) and its arguments
+    :raises ZooUsageError: no script or an unknown one
+    """
+    if not argv or argv[0].startswith("-"):
+        raise ZooUsageError(
+            f"zoo needs one of rl_zoo3's scripts: {', '.join(ZOO_SCRIPTS)} (e.g. `python -m sb3_meta zoo enjoy --algo "
+            "meta_trpo --env sb3_meta/Navigation2D-v0 -f logs`); `python -m sb3_meta zoo SCRIPT -h` lists its flags."
+        )
+    script, arguments = argv[0], list(argv[1:])
+    if script not in ZOO_SCRIPTS:
+        hint = " (training is `python -m sb3_meta train`)" if script == "train" else ""
+        raise ZooUsageError(f"unknown zoo script {script!r}{hint}: accepted are {', '.join(ZOO_SCRIPTS)}.")
+    register_algorithms()
+    if script == "push_to_hub":
+        _add_generate_metadata()
+    original_argv = sys.argv
+    sys.argv = [f"python -m sb3_meta zoo {script}", *arguments]
+    try:
+        with warnings.catch_warnings():  # enjoy imports load_from_hub as a module; running either as __main__ is fine
+            warnings.filterwarnings("ignore", message=r"'rl_zoo3\.\w+' found in sys.modules", category=RuntimeWarning)
+            runpy.run_module(f"rl_zoo3.{script}", run_name="__main__", alter_sys=False)
+    finally:
+        sys.argv = original_argv
+
+
+def _add_generate_metadata() -> None:
+    """Give ``huggingface_sb3.push_to_hub`` the ``generate_metadata`` that rl_zoo3's ``push_to_hub`` imports.
+
+    rl_zoo3 2.9 imports ``generate_metadata`` (model card metadata as a dict), which sb3-team-hf-integration 3.x
+    (``huggingface_sb3``, the version rl_zoo3 2.9 requires) only has as ``_generate_metadata``, returning
+    ``ModelCardData``: without the name the zoo's script fails at import for every algorithm. Added only when missing.
+    """
+    hub = importlib.import_module("huggingface_sb3.push_to_hub")  # the module: the package's attribute is a function
+
+    if hasattr(hub, "generate_metadata") or not hasattr(hub, "_generate_metadata"):
+        return
+
+    def generate_metadata(model_name: str, env_id: str, mean_reward: float, std_reward: float) -> dict[str, Any]:
+        return dict(hub._generate_metadata(model_name, env_id, mean_reward, std_reward).to_dict())
+
+    hub.generate_metadata = generate_metadata  # type: ignore[attr-defined]
