@@ -4,9 +4,12 @@ The guide's Python blocks are executed in order: the first defines and registers
 trains and meta-tests MetaTRPO on it, the third MQL. The tests below check what they built.
 """
 
+import os
 import pathlib
 import re
 import shlex
+import subprocess
+import sys
 
 import gymnasium as gym
 import numpy as np
@@ -18,7 +21,8 @@ from sb3_meta.common.tasks import MetaEnv
 
 th.set_num_threads(1)
 
-GUIDE = pathlib.Path(__file__).resolve().parents[1] / "docs" / "guide" / "custom_family.md"
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+GUIDE = ROOT / "docs" / "guide" / "custom_family.md"
 BLOCKS = re.findall(r"```python\n(.*?)```", GUIDE.read_text(), flags=re.S)
 FAMILY: dict = {}
 exec(compile(BLOCKS[0], f"{GUIDE}:family", "exec"), FAMILY)
@@ -72,6 +76,8 @@ def test_the_zoo_trains_the_family_from_the_guides_yaml(tmp_path, monkeypatch, c
     command = shlex.split(re.search(r"```bash\n(.*?)```", text, flags=re.S).group(1))
     assert command[:3] == ["python", "-m", "sb3_meta"]
     arguments = command[3:]
+    module = re.search(r"save the first block of this page \(the\s+family\) as `(\w+)\.py`", text)
+    assert module and arguments[arguments.index("--gym-packages") + 1] == module.group(1)  # the page names the module
     arguments[arguments.index("--gym-packages") + 1] = "math"  # the family is registered in this process already
     monkeypatch.chdir(tmp_path)
     assert main([*arguments, "--num-threads", "1"]) == 0
@@ -80,3 +86,27 @@ def test_the_zoo_trains_the_family_from_the_guides_yaml(tmp_path, monkeypatch, c
     capsys.readouterr()
     assert main(["evaluate", str(run), "--n-tasks", "2", "--plot", ""]) == 0
     assert "meta_trpo on tutorial/PointGoal1D-v0" in capsys.readouterr().out
+
+
+@pytest.mark.slow  # two fresh processes (imports, then a 1,600-step run and an evaluation): ~20 s on a quiet machine
+def test_the_zoo_trains_the_family_from_the_guides_files(tmp_path):
+    """The CLI part as a reader does it: the first block saved under the name the page gives, the YAML, then the
+    page's commands in a fresh process from that folder."""
+    pytest.importorskip("rl_zoo3")
+    text = GUIDE.read_text()
+    module = re.search(r"save the first block of this page \(the\s+family\) as `(\w+)\.py`", text)
+    assert module, "the page says under which name to save the family"
+    (tmp_path / f"{module.group(1)}.py").write_text(BLOCKS[0])
+    (tmp_path / "point_goal.yml").write_text(re.search(r"```yaml\n(.*?)```", text, flags=re.S).group(1))
+    train, evaluate = (shlex.split(block) for block in re.findall(r"```bash\n(.*?)```", text, flags=re.S))
+    for command in (train, evaluate):
+        assert command[:3] == ["python", "-m", "sb3_meta"]
+        assert command[command.index("--gym-packages") + 1] == module.group(1)
+    environment = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "PYTHONPATH": str(ROOT)}
+    for command in ([*train, "--num-threads", "1"], [*evaluate, "--plot", ""]):
+        result = subprocess.run(
+            [sys.executable, *command[1:]], cwd=tmp_path, env=environment, capture_output=True, text=True, timeout=300
+        )
+        assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
+    assert (tmp_path / "logs" / "meta_trpo" / "tutorial-PointGoal1D-v0_1" / "tutorial-PointGoal1D-v0.zip").is_file()
+    assert "meta_trpo on tutorial/PointGoal1D-v0" in result.stdout
