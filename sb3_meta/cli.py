@@ -206,6 +206,36 @@ def run_folder_of(args: argparse.Namespace) -> Any:
     return run
 
 
+def _evaluation_protocol(args: argparse.Namespace, own: dict[str, Any] | None, inner_steps: int) -> tuple[dict[str, Any], str]:
+    """``evaluate_adaptation``'s protocol arguments and where they come from: the flags given, the rest from the run's
+    own evaluator (``own``, :meth:`ZooRun.evaluation_protocol`), else evaluate's defaults."""
+    defaults: dict[str, Any] = {
+        "n_tasks": 10,
+        "adapt_steps": list(range(inner_steps + 1)),
+        "episodes_per_task": None,
+        "batch_timesteps": None,
+        "inner_lr": None,
+    }
+    protocol = dict(defaults if own is None else {key: own[key] for key in defaults})
+    overridden = []
+    for key, flag, value in (
+        ("n_tasks", "--n-tasks", args.n_tasks),
+        ("adapt_steps", "--adapt-steps", args.adapt_steps or None),
+        ("inner_lr", "--inner-lr", args.inner_lr),
+    ):
+        if value is not None:
+            protocol[key] = value
+            overridden.append(flag)
+    if args.episodes is not None or args.batch_timesteps is not None:  # one way of counting replaces the other
+        protocol.update(episodes_per_task=args.episodes, batch_timesteps=args.batch_timesteps)
+        overridden.append("--episodes" if args.episodes is not None else "--batch-timesteps")
+    protocol["adapt_steps"] = tuple(protocol["adapt_steps"])
+    source = "evaluate's defaults" if own is None else str(own["source"])
+    if overridden:
+        source += f", with {', '.join(overridden)}"
+    return protocol, source
+
+
 def evaluate(args: argparse.Namespace) -> int:
     """Meta-test a trained model folder: return and success before adaptation and after each step, on held-out tasks."""
     _set_threads(args.num_threads)
@@ -224,22 +254,12 @@ def evaluate(args: argparse.Namespace) -> int:
         raise UsageError(f"--metaworld needs a MetaWorld ML run (sb3_meta/ML1-<task>, ML10-v0, ML45-v0), not {run.env_id}.")
     env = run.make_env(n_envs=args.n_envs, split=args.split, seed=args.seed)
     model = run.load_model(env=env, load_best=args.load_best, checkpoint=args.load_checkpoint, device=args.device)
-    steps = tuple(args.adapt_steps) if args.adapt_steps else tuple(range(int(getattr(model, "inner_steps", 1)) + 1))
     if args.episodes is not None and args.batch_timesteps is not None:
         raise UsageError("evaluate takes --episodes or --batch-timesteps, not both.")
-    result = evaluate_adaptation(
-        model,
-        env,
-        split=args.split,
-        n_tasks=args.n_tasks,
-        adapt_steps=steps,
-        episodes_per_task=args.episodes,
-        seed=args.seed,
-        batch_timesteps=args.batch_timesteps,
-        inner_lr=args.inner_lr,
-    )
+    protocol, source = _evaluation_protocol(args, run.evaluation_protocol(), int(getattr(model, "inner_steps", 1)))
+    result = evaluate_adaptation(model, env, split=args.split, seed=args.seed, **protocol)
     model_path = run.model_path(args.load_best, args.load_checkpoint)
-    print(f"{run.algo} on {run.env_id}, {model_path}: {args.split} tasks, meta-test protocol")
+    print(f"{run.algo} on {run.env_id}, {model_path}: {args.split} tasks, meta-test protocol of {source}")
     print(result.table())
     summary: dict[str, Any] = {
         "algo": run.algo,
@@ -252,6 +272,7 @@ def evaluate(args: argparse.Namespace) -> int:
         "batch_timesteps": result.batch_timesteps,
         "step_sizes": result.step_sizes,
         "n_tasks": len(result.tasks),
+        "protocol_source": source,
         "rows": result.summary(),
     }
     if args.metaworld and benchmark is not None:
@@ -406,18 +427,31 @@ def build_parser() -> argparse.ArgumentParser:
     )
     zoo_parser.set_defaults(func=zoo_script)
 
-    evaluate_parser = commands.add_parser("evaluate", help="meta-test a model folder written by `train`")
+    evaluate_parser = commands.add_parser(
+        "evaluate",
+        help="meta-test a model folder written by `train`",
+        description="Meta-test a run folder of `train`: by default with its own evaluator's protocol (the tasks, "
+        "steps and episodes or batch timesteps its --eval-freq or MetaEvalCallback used, from evaluations.npz or "
+        "config.yml); each flag given replaces that part. The output says which protocol it used.",
+    )
     add_run_arguments(evaluate_parser)
     evaluate_parser.add_argument(
         "--load-checkpoint", type=non_negative_int, help="rl_model_<N>_steps.zip instead of the final model"
     )
     evaluate_parser.add_argument("--split", default="test", choices=["test", "train"], help="task split (default: test)")
-    evaluate_parser.add_argument("--n-tasks", type=positive_int, default=10, help="tasks to meta-test on (MAML's Table 4: 40)")
     evaluate_parser.add_argument(
-        "--adapt-steps", type=non_negative_int, nargs="+", help="adaptation steps to report (default: 0..inner_steps)"
+        "--n-tasks", type=positive_int, help="tasks to meta-test on (default: as the run's evaluator, else 10; MAML: 40)"
     )
     evaluate_parser.add_argument(
-        "--episodes", type=positive_int, help="episodes per task and step (default: the model's episodes_per_task)"
+        "--adapt-steps",
+        type=non_negative_int,
+        nargs="+",
+        help="adaptation steps to report (default: as the run's evaluator, else 0..inner_steps)",
+    )
+    evaluate_parser.add_argument(
+        "--episodes",
+        type=positive_int,
+        help="episodes per task and step (default: as the run's evaluator, else the model's episodes_per_task)",
     )
     evaluate_parser.add_argument(
         "--batch-timesteps",

@@ -551,3 +551,39 @@ def test_the_zoos_push_to_hub_and_load_from_hub_take_our_runs(two_seeds, tmp_pat
     capsys.readouterr()
     assert main(["evaluate", str(run), "--n-tasks", "2", "--plot", ""]) == 0
     assert "meta_trpo on sb3_meta/Navigation2D-v0" in capsys.readouterr().out
+
+
+def test_evaluate_measures_as_the_runs_own_evaluator_and_says_so(tmp_path, capsys):
+    command = zoo_train_command("meta_trpo", tmp_path)
+    at = command.index("--eval-freq")
+    del command[at : at + 2]
+    settings = "{'n_tasks':2,'adapt_steps':[0,1,2],'batch_timesteps':400,'eval_freq':1,'verbose':0}"
+    assert (
+        main(
+            [
+                *command,
+                "-params",
+                *small_params("meta_trpo", keep_callback=True),
+                f"callback:[{{'sb3_meta.MetaEvalCallback':{settings}}}]",
+            ]
+        )
+        == 0
+    )
+    run = tmp_path / "meta_trpo" / "sb3_meta-Navigation2D-v0_1"
+    summary = tmp_path / "summary.json"
+
+    def evaluate(*flags):
+        capsys.readouterr()
+        assert main(["evaluate", str(run), "--json", str(summary), "--plot", "", *flags]) == 0
+        return capsys.readouterr().out, json.loads(summary.read_text())
+
+    out, numbers = evaluate()
+    assert "meta-test protocol of the run's evaluator (evaluations.npz)" in out and "batches of 400 timesteps" in out
+    assert numbers["protocol"] == "batch_timesteps" and numbers["batch_timesteps"] == 400 and numbers["n_tasks"] == 2
+    assert [row["steps"] for row in numbers["rows"]] == [0, 1, 2]
+    (run / "evaluations.npz").unlink()  # a run without the file: the callback in its config.yml says the same
+    out, numbers = evaluate("--n-tasks", "1")
+    assert "meta-test protocol of the run's MetaEvalCallback (config.yml), with --n-tasks" in out
+    assert numbers["batch_timesteps"] == 400 and numbers["n_tasks"] == 1 and len(numbers["rows"]) == 3
+    out, numbers = evaluate("--episodes", "1")  # the other way of counting replaces the run's
+    assert numbers["protocol"] == "episodes" and numbers["episodes_per_task"] == 1

@@ -207,7 +207,10 @@ def save_evaluations(path: str, evaluations: Sequence[tuple[int, AdaptationResul
 
     The zoo's keys, as SB3's ``EvalCallback`` writes them (rl-zoo's plot scripts read them): ``timesteps``,
     ``results`` and ``ep_lengths`` (evaluations x tasks, after the most adaptation steps), ``successes``; and
-    sb3_meta's: ``adapt_steps``, ``returns`` and ``success`` (evaluations x steps x tasks). Written atomically.
+    sb3_meta's: ``adapt_steps``, ``returns`` and ``success`` (evaluations x steps x tasks), and the protocol of the
+    last evaluation: ``protocol`` (``"episodes"`` or ``"batch_timesteps"``), ``episodes_per_task`` and
+    ``batch_timesteps`` (0 when episodes were counted), so that a later evaluation can measure the same way.
+    Written atomically.
     """
     from sb3_meta.common.io import atomic_open
 
@@ -224,6 +227,9 @@ def save_evaluations(path: str, evaluations: Sequence[tuple[int, AdaptationResul
             adapt_steps=np.array(results[-1].adapt_steps),
             returns=np.array([[r.returns[k] for k in r.adapt_steps] for r in results]),
             success=np.array([[r.success[k] for k in r.adapt_steps] for r in results]),
+            protocol=np.array(results[-1].protocol),
+            episodes_per_task=np.array(float(results[-1].episodes_per_task)),
+            batch_timesteps=np.array(results[-1].batch_timesteps or 0),
         )
 
 

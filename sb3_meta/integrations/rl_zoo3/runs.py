@@ -7,6 +7,7 @@ The folder is the zoo's (``<log folder>/<algo>/<env name>_<id>``) and is read wi
 from __future__ import annotations
 
 import csv
+import inspect
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -62,6 +63,49 @@ class ZooRun:
     def n_envs(self) -> int:
         """Training sub-envs."""
         return int(self.hyperparams.get("n_envs", 1))
+
+    def evaluation_protocol(self) -> dict[str, Any] | None:
+        """How the run's own evaluator measured, for ``evaluate`` to measure the same way; ``None`` if unknown.
+
+        From ``evaluations.npz`` when its evaluator recorded the protocol (``--eval-freq`` or a YAML
+        ``MetaEvalCallback``), else from the ``MetaEvalCallback`` of the run's hyperparameters (``config.yml``).
+
+        :return: ``n_tasks``, ``adapt_steps``, ``episodes_per_task`` and ``batch_timesteps`` (one of the two is
+            ``None``), ``inner_lr`` (``None``: the model's) and ``source`` (where they were read)
+        """
+        path = self.folder / "evaluations.npz"
+        if path.is_file():
+            with np.load(path) as data:
+                if "protocol" in data.files:
+                    batch = str(data["protocol"]) == "batch_timesteps"
+                    return {
+                        "n_tasks": int(data["returns"].shape[-1]),
+                        "adapt_steps": [int(k) for k in data["adapt_steps"]],
+                        "episodes_per_task": None if batch else round(float(data["episodes_per_task"])),
+                        "batch_timesteps": int(data["batch_timesteps"]) if batch else None,
+                        "inner_lr": None,
+                        "source": f"the run's evaluator ({path.name})",
+                    }
+        settings = _meta_eval_callback_settings(self.hyperparams.get("callback"))
+        if settings is None:
+            return None
+        from sb3_meta.common.callbacks import MetaEvalCallback
+
+        defaults = {
+            name: parameter.default
+            for name, parameter in inspect.signature(MetaEvalCallback).parameters.items()
+            if parameter.default is not inspect.Parameter.empty
+        }
+        settings = {**defaults, **settings}
+        inner_lr = settings["inner_lr"]
+        return {
+            "n_tasks": int(settings["n_tasks"]),
+            "adapt_steps": [int(k) for k in settings["adapt_steps"]],
+            "episodes_per_task": settings["episodes_per_task"],
+            "batch_timesteps": settings["batch_timesteps"],
+            "inner_lr": None if inner_lr is None else [float(x) for x in np.atleast_1d(inner_lr)],
+            "source": "the run's MetaEvalCallback (config.yml)",
+        }
 
     def models(self) -> list[Path]:
         """The saved models in the folder."""
@@ -120,6 +164,19 @@ class ZooRun:
         if hasattr(model, "load_replay_buffer") and replay_buffer.is_file():
             model.load_replay_buffer(str(replay_buffer))
         return model
+
+
+def _meta_eval_callback_settings(callback: Any) -> dict[str, Any] | None:
+    """The keyword arguments of the ``MetaEvalCallback`` in a zoo ``callback`` entry (a name, a dict or a list of them)."""
+    entries = callback if isinstance(callback, list) else [callback]
+    for entry in entries:
+        if isinstance(entry, str) and entry.endswith("MetaEvalCallback"):
+            return {}
+        if isinstance(entry, dict):
+            for name, kwargs in entry.items():
+                if str(name).endswith("MetaEvalCallback"):
+                    return dict(kwargs or {})
+    return None
 
 
 def load_zoo_run(folder: str | Path) -> ZooRun:
