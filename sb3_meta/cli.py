@@ -499,7 +499,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     plot_parser.add_argument("-o", "--output", default="learning_curves.png", help="plot path")
     plot_parser.set_defaults(func=plot)
-    add_watch_commands(commands, add_run_arguments, positive_int, non_negative_int)
+    add_watch_commands(commands, add_run_arguments, positive_int, non_negative_int, device)
     return parser
 
 

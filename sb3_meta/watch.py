@@ -26,23 +26,24 @@ def _record(args: argparse.Namespace) -> Any:
     import torch as th
 
     from sb3_meta.cli import run_folder_of
-    from sb3_meta.common.video import record_adaptation
+    from sb3_meta.common.video import record_adaptation, revealing_task
     from sb3_meta.vec_env.task_vec_env import get_task_vec_env
 
     th.set_num_threads(args.num_threads)
     run = run_folder_of(args)
     env = run.make_env(n_envs=args.n_envs, split=args.split, seed=args.seed)
-    model = run.load_model(env=env, load_best=args.load_best, device="cpu")
-    tasks = get_task_vec_env(env).sample_tasks(args.task_index + 1, seed=args.seed)
+    model = run.load_model(env=env, load_best=args.load_best, checkpoint=args.load_checkpoint, device=args.device)
+    if args.task_index is None:  # the goal farthest from the start of a few held-out draws (else the first draw)
+        task = revealing_task(get_task_vec_env(env).sample_tasks(args.candidates, seed=args.seed))
+    else:
+        task = get_task_vec_env(env).sample_tasks(args.task_index + 1, seed=args.seed)[args.task_index]
     render_modes = env.get_attr("metadata", indices=0)[0].get("render_modes", [])
     render_env = None
     if "rgb_array" in render_modes:
         render_env = run.make_env(n_envs=1, split=args.split, seed=args.seed, render_mode="rgb_array",
                                   width=args.width, height=args.height)  # fmt: skip
     try:
-        video = record_adaptation(
-            model, env, tasks[args.task_index], args.n_steps, render_env, frame_skip=args.frame_skip, fps=args.fps
-        )
+        video = record_adaptation(model, env, task, args.n_steps, render_env, frame_skip=args.frame_skip, fps=args.fps)
     finally:
         if render_env is not None:
             render_env.close()
@@ -89,8 +90,17 @@ def enjoy(args: argparse.Namespace) -> int:
     return 0
 
 
-def add_watch_commands(commands: Any, add_run_arguments: Any, positive_int: Any, non_negative_int: Any) -> None:
-    """Add ``record-video`` and ``enjoy`` to the ``python -m sb3_meta`` sub-command parsers."""
+def add_watch_commands(
+    commands: Any, add_run_arguments: Any, positive_int: Any, non_negative_int: Any, device: Any = str
+) -> None:
+    """Add ``record-video`` and ``enjoy`` to the ``python -m sb3_meta`` sub-command parsers.
+
+    :param commands: the sub-command parsers of ``python -m sb3_meta``
+    :param add_run_arguments: adds the arguments that name a run folder
+    :param positive_int: argparse type of an integer >= 1
+    :param non_negative_int: argparse type of an integer >= 0
+    :param device: argparse type of a torch device name
+    """
     for name, func, help_text in (
         ("record-video", record_video, "render the meta-policy and the adapted policies of a run on a held-out task"),
         ("enjoy", enjoy, "show what record-video renders, in a window"),
@@ -101,12 +111,24 @@ def add_watch_commands(commands: Any, add_run_arguments: Any, positive_int: Any,
             parser.add_argument("-o", "--output", required=True, help="the video file: .gif or .mp4")
         parser.add_argument("--n-steps", type=non_negative_int, default=1, help="adaptation steps to show (default: 1)")
         parser.add_argument("--split", default="test", choices=["test", "train"], help="task split (default: test)")
-        parser.add_argument("--task-index", type=non_negative_int, default=0, help="which task of the seeded draw")
+        parser.add_argument(
+            "--load-checkpoint", type=non_negative_int, help="rl_model_<N>_steps.zip instead of the final model"
+        )
+        parser.add_argument(
+            "--task-index",
+            type=non_negative_int,
+            help="which task of the draw seeded by --seed (default: of --candidates draws, the goal farthest from the "
+            "start, for goal families; the first draw for the others)",
+        )
+        parser.add_argument(
+            "--candidates", type=positive_int, default=8, help="held-out draws the default task is chosen from (default: 8)"
+        )
         parser.add_argument("--seed", type=int, default=0, help="seeds the task draw and the env")
         parser.add_argument("--n-envs", type=positive_int, help="sub-envs of the adaptation env (default: as in training)")
         parser.add_argument("--frame-skip", type=positive_int, default=2, help="keep every k-th frame (default: 2)")
         parser.add_argument("--fps", type=positive_int, default=25)
         parser.add_argument("--width", type=positive_int, default=240, help="rendered frame width (MuJoCo, MetaWorld)")
         parser.add_argument("--height", type=positive_int, default=240, help="rendered frame height")
+        parser.add_argument("--device", type=device, default="cpu", help="torch device (default: cpu)")
         parser.add_argument("--num-threads", type=positive_int, default=1, help="torch threads")
         parser.set_defaults(func=func)

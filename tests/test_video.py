@@ -6,7 +6,7 @@ import torch as th
 
 import sb3_meta
 from sb3_meta import MetaTRPO
-from sb3_meta.common.video import AdaptationVideo, record_adaptation, save_video
+from sb3_meta.common.video import AdaptationVideo, record_adaptation, revealing_task, save_video
 
 th.set_num_threads(1)
 TINY = {"net_arch": [8]}
@@ -81,3 +81,12 @@ def test_metaworld_frames_come_from_its_renderer(monkeypatch):
     video = record_or_skip(model, env, render_env, frame_skip=3)
     env.close()
     assert video.frames.shape == (3, 40 + 18, 2 * 48, 3) and video.frames[:, 18:].std() > 0
+
+
+def test_the_default_task_is_the_goal_farthest_from_the_start():
+    near, far = sb3_meta.GoalTask((0.019, 0.008)), sb3_meta.GoalTask((0.4, -0.45))
+    assert revealing_task([near, far, sb3_meta.GoalTask((-0.3, 0.1))]) == far
+    directions = [sb3_meta.DirectionTask(-1), sb3_meta.DirectionTask(1)]
+    assert revealing_task(directions) == directions[0]  # no goal: the first draw
+    with pytest.raises(ValueError, match="at least one task"):
+        revealing_task([])

@@ -436,6 +436,14 @@ def test_record_video_of_a_run_and_enjoy_without_a_display(tmp_path, capsys):
 
     with Image.open(video) as image:
         assert image.n_frames > 5 and image.size[0] > 2.5 * image.size[1]  # three panels side by side
+    # the default task: of 8 held-out draws, the goal farthest from the start (the origin); a checkpoint, a device
+    from sb3_meta.common.video import revealing_task
+
+    draws = zoo.load_zoo_run(run).make_env(n_envs=4, split="test", seed=0).sample_tasks(8, seed=0)
+    assert (
+        main(["record-video", str(run), "-o", str(video), "--n-envs", "4", "--load-checkpoint", "400", "--device", "cpu"]) == 0
+    )
+    assert f"task {revealing_task(draws)}:" in capsys.readouterr().out and revealing_task(draws) != draws[0]
     assert main(["record-video", str(run), "-o", str(tmp_path / "adapted.avi")]) == 2
     assert "record-video writes .gif or .mp4 files" in single_error_line(capsys)
     import matplotlib

@@ -25,7 +25,7 @@ from sb3_meta.common.collection import Episode, PolicyActors, collect_episodes
 from sb3_meta.common.meta_learner import MetaLearner, run_meta_test
 from sb3_meta.vec_env.task_vec_env import get_task_vec_env
 
-__all__ = ["AdaptationVideo", "record_adaptation", "save_video"]
+__all__ = ["AdaptationVideo", "record_adaptation", "revealing_task", "save_video"]
 
 
 @dataclass
@@ -40,6 +40,22 @@ class AdaptationVideo:
     returns: list[float]
     fps: int
     episodes: list[Episode] = field(default_factory=list)
+
+
+def revealing_task(tasks: Sequence[Any]) -> Any:
+    """The task of ``tasks`` whose adaptation a video shows best: for goal tasks (a ``goal`` attribute) the goal farthest
+    from the origin, where the goal families start (a goal next to the start looks reached before adaptation); else
+    the first task.
+
+    :param tasks: candidate tasks, e.g. a few held-out draws
+    """
+    if not tasks:
+        raise ValueError("revealing_task needs at least one task.")
+    goals = [getattr(task, "goal", None) for task in tasks]
+    if any(goal is None for goal in goals):
+        return tasks[0]
+    distances = [float(np.linalg.norm(np.asarray(goal, dtype=np.float64))) for goal in goals]
+    return tasks[int(np.argmax(distances))]
 
 
 def record_adaptation(
@@ -57,7 +73,7 @@ def record_adaptation(
 
     :param model: a :class:`~sb3_meta.common.meta_learner.MetaLearner` (MetaTRPO, MetaPPO, MQL...)
     :param env: the evaluation TaskVecEnv the adaptation episodes are collected on
-    :param task: the task (default: the first held-out task of ``env``'s split, seed 0)
+    :param task: the task (default: :func:`revealing_task` of 8 tasks of ``env``'s split drawn with seed 0)
     :param n_steps: adaptation steps; the video shows ``n_steps + 1`` panels
     :param render_env: a one-sub-env TaskVecEnv made with ``render_mode="rgb_array"``; ``None`` draws the paths
         instead, for 2D goal tasks whose observation is the position (Navigation2D)
@@ -69,7 +85,7 @@ def record_adaptation(
     n_steps = check_count("n_steps", n_steps, minimum=0)
     frame_skip = check_count("frame_skip", frame_skip)
     if task is None:
-        task = get_task_vec_env(env).sample_tasks(1, seed=0)[0]
+        task = revealing_task(get_task_vec_env(env).sample_tasks(8, seed=0))
     run = run_meta_test(model, env, [task], n_steps, episodes, inner_lr=inner_lr, collect_final=False)
     shown = render_env if render_env is not None else env
     panels, chosen = [], []
