@@ -9,6 +9,8 @@
   and plots it (``--metaworld`` adds MetaWorld's own evaluation for ML benchmarks).
 * ``plot`` draws learning curves of run folders, mean ± std across seeds (or rliable's IQM with ``--rliable``).
 * ``record-video`` / ``enjoy`` render a run's meta-policy and adapted policies on a held-out task (:mod:`sb3_meta.watch`).
+* ``zoo SCRIPT`` runs rl-baselines3-zoo's own ``enjoy``, ``record_video``, ``push_to_hub`` or ``load_from_hub`` with
+  sb3_meta's algorithms registered (they play the meta-policy without adaptation).
 
 Bad input (unknown algorithm or env id, a key the algorithm does not accept, a missing run folder...)
 gets one ``error:`` line on stderr and exit status 2.
@@ -164,6 +166,12 @@ def train(args: argparse.Namespace, zoo_argv: Sequence[str]) -> int:
     return 0
 
 
+def zoo_script(args: argparse.Namespace, script_argv: Sequence[str]) -> int:
+    """rl-baselines3-zoo's own scripts (``enjoy``, ``record_video``, ``push_to_hub``, ``load_from_hub``) on our runs."""
+    _zoo().run_zoo_script(script_argv)
+    return 0
+
+
 def _metaworld_benchmark(env_id: str) -> tuple[str, str | None] | None:
     name = env_id.removeprefix("sb3_meta/")
     if name.startswith("ML1-"):
@@ -171,6 +179,36 @@ def _metaworld_benchmark(env_id: str) -> tuple[str, str | None] | None:
     if name in ("ML10-v0", "ML45-v0"):
         return name.removesuffix("-v0"), None
     return None
+
+
+def _evaluation_protocol(args: argparse.Namespace, own: dict[str, Any] | None, inner_steps: int) -> tuple[dict[str, Any], str]:
+    """``evaluate_adaptation``'s protocol arguments and where they come from: the flags given, the rest from the run's
+    own evaluator (``own``, :meth:`ZooRun.evaluation_protocol`), else evaluate's defaults."""
+    defaults: dict[str, Any] = {
+        "n_tasks": 10,
+        "adapt_steps": list(range(inner_steps + 1)),
+        "episodes_per_task": None,
+        "batch_timesteps": None,
+        "inner_lr": None,
+    }
+    protocol = dict(defaults if own is None else {key: own[key] for key in defaults})
+    overridden = []
+    for key, flag, value in (
+        ("n_tasks", "--n-tasks", args.n_tasks),
+        ("adapt_steps", "--adapt-steps", args.adapt_steps or None),
+        ("inner_lr", "--inner-lr", args.inner_lr),
+    ):
+        if value is not None:
+            protocol[key] = value
+            overridden.append(flag)
+    if args.episodes is not None or args.batch_timesteps is not None:  # one way of counting replaces the other
+        protocol.update(episodes_per_task=args.episodes, batch_timesteps=args.batch_timesteps)
+        overridden.append("--episodes" if args.episodes is not None else "--batch-timesteps")
+    protocol["adapt_steps"] = tuple(protocol["adapt_steps"])
+    source = "evaluate's defaults" if own is None else str(own["source"])
+    if overridden:
+        source += f", with {', '.join(overridden)}"
+    return protocol, source
 
 
 def evaluate(args: argparse.Namespace) -> int:
@@ -196,22 +234,12 @@ def evaluate(args: argparse.Namespace) -> int:
         raise UsageError(f"--metaworld needs a MetaWorld ML run (sb3_meta/ML1-<task>, ML10-v0, ML45-v0), not {run.env_id}.")
     env = run.make_env(n_envs=args.n_envs, split=args.split, seed=args.seed)
     model = run.load_model(env=env, load_best=args.load_best, checkpoint=args.load_checkpoint, device=args.device)
-    steps = tuple(args.adapt_steps) if args.adapt_steps else tuple(range(int(getattr(model, "inner_steps", 1)) + 1))
     if args.episodes is not None and args.batch_timesteps is not None:
         raise UsageError("evaluate takes --episodes or --batch-timesteps, not both.")
-    result = evaluate_adaptation(
-        model,
-        env,
-        split=args.split,
-        n_tasks=args.n_tasks,
-        adapt_steps=steps,
-        episodes_per_task=args.episodes,
-        seed=args.seed,
-        batch_timesteps=args.batch_timesteps,
-        inner_lr=args.inner_lr,
-    )
+    protocol, source = _evaluation_protocol(args, run.evaluation_protocol(), int(getattr(model, "inner_steps", 1)))
+    result = evaluate_adaptation(model, env, split=args.split, seed=args.seed, **protocol)
     model_path = run.model_path(args.load_best, args.load_checkpoint)
-    print(f"{run.algo} on {run.env_id}, {model_path}: {args.split} tasks, meta-test protocol")
+    print(f"{run.algo} on {run.env_id}, {model_path}: {args.split} tasks, meta-test protocol of {source}")
     print(result.table())
     summary: dict[str, Any] = {
         "algo": run.algo,
@@ -224,6 +252,7 @@ def evaluate(args: argparse.Namespace) -> int:
         "batch_timesteps": result.batch_timesteps,
         "step_sizes": result.step_sizes,
         "n_tasks": len(result.tasks),
+        "protocol_source": source,
         "rows": result.summary(),
     }
     if args.metaworld and benchmark is not None:
@@ -371,19 +400,39 @@ def build_parser() -> argparse.ArgumentParser:
         description="rl_zoo3.train with sb3_meta's algorithms registered; hyperparameters from sb3_meta/zoo_configs/.",
     )
     train_parser.set_defaults(func=train)
+    zoo_parser = commands.add_parser(
+        "zoo",
+        add_help=False,
+        help="rl-baselines3-zoo's own scripts with sb3_meta's algorithms: zoo enjoy | record_video | push_to_hub | "
+        "load_from_hub ARGS (the meta-policy without adaptation)",
+    )
+    zoo_parser.set_defaults(func=zoo_script)
 
-    evaluate_parser = commands.add_parser("evaluate", help="meta-test a model folder written by `train`")
+    evaluate_parser = commands.add_parser(
+        "evaluate",
+        help="meta-test a model folder written by `train`",
+        description="Meta-test a run folder of `train`: by default with its own evaluator's protocol (the tasks, "
+        "steps and episodes or batch timesteps its --eval-freq or MetaEvalCallback used, from evaluations.npz or "
+        "config.yml); each flag given replaces that part. The output says which protocol it used.",
+    )
     add_run_arguments(evaluate_parser)
     evaluate_parser.add_argument(
         "--load-checkpoint", type=non_negative_int, help="rl_model_<N>_steps.zip instead of the final model"
     )
     evaluate_parser.add_argument("--split", default="test", choices=["test", "train"], help="task split (default: test)")
-    evaluate_parser.add_argument("--n-tasks", type=positive_int, default=10, help="tasks to meta-test on (MAML's Table 4: 40)")
     evaluate_parser.add_argument(
-        "--adapt-steps", type=non_negative_int, nargs="+", help="adaptation steps to report (default: 0..inner_steps)"
+        "--n-tasks", type=positive_int, help="tasks to meta-test on (default: as the run's evaluator, else 10; MAML: 40)"
     )
     evaluate_parser.add_argument(
-        "--episodes", type=positive_int, help="episodes per task and step (default: the model's episodes_per_task)"
+        "--adapt-steps",
+        type=non_negative_int,
+        nargs="+",
+        help="adaptation steps to report (default: as the run's evaluator, else 0..inner_steps)",
+    )
+    evaluate_parser.add_argument(
+        "--episodes",
+        type=positive_int,
+        help="episodes per task and step (default: as the run's evaluator, else the model's episodes_per_task)",
     )
     evaluate_parser.add_argument(
         "--batch-timesteps",
@@ -431,7 +480,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     plot_parser.add_argument("-o", "--output", default="learning_curves.png", help="plot path")
     plot_parser.set_defaults(func=plot)
-    add_watch_commands(commands, add_run_arguments, positive_int, non_negative_int)
+    add_watch_commands(commands, add_run_arguments, positive_int, non_negative_int, device)
     return parser
 
 
@@ -443,6 +492,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "train":
             return train(args, argv[argv.index("train") + 1 :])
+        if args.command == "zoo":
+            return zoo_script(args, argv[argv.index("zoo") + 1 :])
         if unknown:
             parser.error(f"unrecognized arguments: {' '.join(unknown)}")
         return int(args.func(args))

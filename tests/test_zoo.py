@@ -53,7 +53,7 @@ def small_params(algo, keep_callback=False):
 def zoo_train_command(algo, log_folder, seed=0, extra=()):
     return [
         "train", "--algo", algo, "--env", NAVIGATION, "-n", "400", "--seed", str(seed), "--num-threads", "1",
-        "-f", str(log_folder), "--eval-freq", "400", "--eval-episodes", "2", "--save-freq", "400", *extra,
+        "-f", str(log_folder), "--eval-freq", "400", "--eval-tasks", "2", "--save-freq", "400", *extra,
     ]  # fmt: skip
 
 
@@ -142,7 +142,7 @@ def test_the_zoos_plot_scripts_read_our_runs(two_seeds):
         log = np.load(run / "evaluations.npz")
         mean_ = np.squeeze(log["results"].mean(axis=1))
         assert mean_.shape == log["timesteps"].shape and mean_.shape[0] >= 2  # the zoo skips a run with one evaluation
-        assert log["results"].shape[1] == 2  # --eval-episodes 2: two held-out tasks
+        assert log["results"].shape[1] == 2  # --eval-tasks 2: two held-out tasks
         assert log["ep_lengths"].shape == log["successes"].shape == log["results"].shape  # SB3's EvalCallback keys
         assert np.array_equal(log["results"], log["returns"][:, -1])  # scored after the most adaptation steps
         assert list(log["adapt_steps"]) == [0, 1] and log["returns"].shape[1:] == (2, 2)
@@ -221,7 +221,7 @@ def test_optimize_samples_our_hyperparameters(tmp_path, capsys):
     code = main(
         [
             *command, "-optimize", "--n-trials", "2", "--n-evaluations", "1", "--sampler", "random", "--pruner", "none",
-            "--eval-episodes", "2", "--no-optim-plots", "-params", *small_params("meta_ppo"),
+            "--eval-tasks", "2", "--eval-episodes", "1", "--no-optim-plots", "-params", *small_params("meta_ppo"),
         ]
     )  # fmt: skip
     out = capsys.readouterr().out
@@ -442,6 +442,14 @@ def test_record_video_of_a_run_and_enjoy_without_a_display(tmp_path, capsys):
 
     with Image.open(video) as image:
         assert image.n_frames > 5 and image.size[0] > 2.5 * image.size[1]  # three panels side by side
+    # the default task: of 8 held-out draws, the goal farthest from the start (the origin); a checkpoint, a device
+    from sb3_meta.common.video import revealing_task
+
+    draws = zoo.load_zoo_run(run).make_env(n_envs=4, split="test", seed=0).sample_tasks(8, seed=0)
+    assert (
+        main(["record-video", str(run), "-o", str(video), "--n-envs", "4", "--load-checkpoint", "400", "--device", "cpu"]) == 0
+    )
+    assert f"task {revealing_task(draws)}:" in capsys.readouterr().out and revealing_task(draws) != draws[0]
     assert main(["record-video", str(run), "-o", str(tmp_path / "adapted.avi")]) == 2
     assert "record-video writes .gif or .mp4 files" in single_error_line(capsys)
     import matplotlib
@@ -633,3 +641,147 @@ def test_sigterm_stops_a_zoo_run_and_saves_it_as_ctrl_c_does(tmp_path):
     assert "SIGTERM: training stops and the model is saved" in err
     model = zoo.load_zoo_run(run).load_model()
     assert 0 < model.num_timesteps < 10**9
+
+
+@pytest.mark.parametrize("evaluator", ["--eval-freq", "yaml"])
+def test_a_run_ends_without_an_empty_log_row_or_a_second_final_evaluation(evaluator, tmp_path):
+    """The last evaluation dumps its own row once; rl_zoo3 calls on_training_end twice, the evaluator runs once."""
+    import warnings
+
+    import pandas as pd
+
+    command = zoo_train_command("meta_trpo", tmp_path)
+    if evaluator == "yaml":
+        at = command.index("--eval-freq")
+        del command[at : at + 2]
+    callback = "callback:[{'sb3_meta.MetaEvalCallback':{'n_tasks':2,'adapt_steps':[0,1],'eval_freq':1,'verbose':0}}]"
+    params = [*small_params("meta_trpo", keep_callback=True), callback] if evaluator == "yaml" else small_params("meta_trpo")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert main([*command, "-params", *params]) == 0
+    messages = [str(w.message) for w in caught]
+    assert not [m for m in messages if "empty key-value dict" in m or "progress.csv" in m], messages
+    progress = pd.read_csv(tmp_path / "meta_trpo" / "sb3_meta-Navigation2D-v0_1" / "progress.csv")
+    assert not progress.isna().all(axis=1).any(), progress
+    evaluations = progress.dropna(subset=["eval/return_1_steps"])["time/total_timesteps"].tolist()
+    assert evaluations == ([0, 800] if evaluator == "yaml" else [800])
+
+
+def test_train_help_lists_the_zoos_flags_and_ours(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["train", "-h"])
+    assert exit_info.value.code == 0
+    out = capsys.readouterr().out
+    assert out.startswith("usage: python -m sb3_meta train")
+    for flag in ("--eval-freq", "--save-freq", "-params", "--eval-tasks", "--ray-workers", "--ray-address"):
+        assert f" {flag}" in out, flag
+    assert "--vec-env {dummy,subproc,ray}" in out
+    assert "episodes per held-out task" in " ".join(out.split())  # what --eval-episodes means for our algorithms
+    import rl_zoo3.train
+
+    assert rl_zoo3.train.argparse is argparse  # the zoo's module is left as it was
+
+
+def test_eval_tasks_and_eval_episodes_set_tasks_and_episodes_per_task(tmp_path, capsys):
+    command = zoo_train_command("meta_trpo", tmp_path, extra=["-params", *small_params("meta_trpo")])
+    command[command.index("--eval-tasks") + 1] = "3"
+    assert main([*command, "--eval-episodes", "1"]) == 0
+    assert "3 tasks x 1 episodes" in capsys.readouterr().out
+    evaluations = np.load(tmp_path / "meta_trpo" / "sb3_meta-Navigation2D-v0_1" / "evaluations.npz")
+    assert evaluations["returns"].shape[1:] == (2, 3)  # adaptation steps 0 and 1, three tasks
+    assert main([*command, "--eval-tasks", "0"]) == 2
+    assert "--eval-tasks must be at least 1" in single_error_line(capsys)
+
+
+def test_the_zoos_own_enjoy_plays_our_runs(two_seeds, capsys):
+    argv = ["zoo", "enjoy", "--algo", "meta_trpo", "--env", NAVIGATION, "-f", str(two_seeds), "--no-render", "-n", "120"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "sb3_meta-Navigation2D-v0_2/sb3_meta-Navigation2D-v0.zip" in out and "Episode Reward:" in out
+    assert main(["zoo", "train"]) == 2
+    assert "training is `python -m sb3_meta train`" in single_error_line(capsys)
+
+
+def test_the_zoos_push_to_hub_and_load_from_hub_take_our_runs(two_seeds, tmp_path, monkeypatch, capsys):
+    """rl_zoo3's push_to_hub packages a run (the Hub client mocked: nothing leaves the machine), load_from_hub unpacks
+    it into a run folder, which evaluate meta-tests."""
+    import huggingface_hub
+    import huggingface_sb3
+    from requests.exceptions import HTTPError
+
+    uploads = []
+
+    class OfflineHub:  # the HfApi methods rl_zoo3.push_to_hub calls
+        def __init__(self, *args, **kwargs):
+            pass
+
+        def create_repo(self, repo_id, **kwargs):
+            return f"https://huggingface.co/{repo_id}"
+
+        def snapshot_download(self, repo_id, local_dir):
+            pathlib.Path(local_dir).mkdir(parents=True, exist_ok=True)
+
+        def upload_folder(self, repo_id, folder_path, commit_message):
+            uploads.append((repo_id, pathlib.Path(folder_path)))
+
+    def offline_download(repo_id, filename):
+        path = pathlib.Path(uploads[-1][1], filename)
+        if not path.is_file():
+            raise HTTPError(f"404: {filename}")  # what the Hub answers for a file the repo lacks
+        return str(path)
+
+    monkeypatch.setattr(huggingface_hub, "HfApi", OfflineHub)
+    monkeypatch.setattr(huggingface_sb3, "load_from_hub", offline_download)
+    monkeypatch.chdir(tmp_path)  # push_to_hub stages the repo in ./hub
+    common = ["--algo", "meta_trpo", "--env", NAVIGATION]
+    assert main(["zoo", "push_to_hub", *common, "-f", str(two_seeds), "--no-render", "-orga", "someone"]) == 0
+    repo_id, staged = uploads[-1]
+    assert repo_id == "someone/meta_trpo-sb3_meta-Navigation2D-v0"
+    assert {"README.md", "config.yml", "args.yml", "meta_trpo-sb3_meta-Navigation2D-v0.zip"} <= {
+        p.name for p in staged.iterdir()
+    }
+    assert "**MetaTRPO** Agent playing **sb3_meta/Navigation2D-v0**" in (staged / "README.md").read_text()
+
+    downloads = tmp_path / "downloads"
+    assert main(["zoo", "load_from_hub", *common, "-f", str(downloads), "-orga", "someone"]) == 0
+    run = downloads / "meta_trpo" / "sb3_meta-Navigation2D-v0_1"
+    assert (run / "sb3_meta-Navigation2D-v0.zip").is_file()
+    capsys.readouterr()
+    assert main(["evaluate", str(run), "--n-tasks", "2", "--plot", ""]) == 0
+    assert "meta_trpo on sb3_meta/Navigation2D-v0" in capsys.readouterr().out
+
+
+def test_evaluate_measures_as_the_runs_own_evaluator_and_says_so(tmp_path, capsys):
+    command = zoo_train_command("meta_trpo", tmp_path)
+    at = command.index("--eval-freq")
+    del command[at : at + 2]
+    settings = "{'n_tasks':2,'adapt_steps':[0,1,2],'batch_timesteps':400,'eval_freq':1,'verbose':0}"
+    assert (
+        main(
+            [
+                *command,
+                "-params",
+                *small_params("meta_trpo", keep_callback=True),
+                f"callback:[{{'sb3_meta.MetaEvalCallback':{settings}}}]",
+            ]
+        )
+        == 0
+    )
+    run = tmp_path / "meta_trpo" / "sb3_meta-Navigation2D-v0_1"
+    summary = tmp_path / "summary.json"
+
+    def evaluate(*flags):
+        capsys.readouterr()
+        assert main(["evaluate", str(run), "--json", str(summary), "--plot", "", *flags]) == 0
+        return capsys.readouterr().out, json.loads(summary.read_text())
+
+    out, numbers = evaluate()
+    assert "meta-test protocol of the run's evaluator (evaluations.npz)" in out and "batches of 400 timesteps" in out
+    assert numbers["protocol"] == "batch_timesteps" and numbers["batch_timesteps"] == 400 and numbers["n_tasks"] == 2
+    assert [row["steps"] for row in numbers["rows"]] == [0, 1, 2]
+    (run / "evaluations.npz").unlink()  # a run without the file: the callback in its config.yml says the same
+    out, numbers = evaluate("--n-tasks", "1")
+    assert "meta-test protocol of the run's MetaEvalCallback (config.yml), with --n-tasks" in out
+    assert numbers["batch_timesteps"] == 400 and numbers["n_tasks"] == 1 and len(numbers["rows"]) == 3
+    out, numbers = evaluate("--episodes", "1")  # the other way of counting replaces the run's
+    assert numbers["protocol"] == "episodes" and numbers["episodes_per_task"] == 1
