@@ -30,15 +30,20 @@ RESULT = ROOT / "results" / "metaworld_count_bias" / "result.json"
 
 class FixedAgent:
     """MetaWorld's agent protocol for a fixed policy: the scripted expert on some sub-envs, zeros on the rest; no
-    adaptation (``adapt`` does nothing)."""
+    adaptation (``adapt`` does nothing). ML1 hides the goal from the observation: the expert is given it (read from
+    the sub-env), as a scripted policy needs it."""
 
-    def __init__(self, expert: Any, expert_envs: int, n_envs: int, action_dim: int) -> None:
-        self.expert, self.expert_envs, self.n_envs, self.action_dim = expert, expert_envs, n_envs, action_dim
+    def __init__(self, expert: Any, expert_envs: int, envs: Any) -> None:
+        self.expert, self.expert_envs, self.envs = expert, expert_envs, envs
+        self.action_dim = envs.single_action_space.shape[0]
 
     def eval_action(self, observations: np.ndarray) -> np.ndarray:
-        actions = np.zeros((self.n_envs, self.action_dim))
+        actions = np.zeros((self.envs.num_envs, self.action_dim))
+        goals = self.envs.get_attr("_target_pos")
         for i in range(self.expert_envs):
-            actions[i] = self.expert.get_action(observations[i])
+            seen = np.array(observations[i], dtype=np.float64)
+            seen[-3:] = goals[i]
+            actions[i] = self.expert.get_action(seen)
         return actions
 
     def adapt_action(self, observations: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
@@ -80,7 +85,7 @@ def run(args: argparse.Namespace) -> None:
 
     envs = make_metaworld_test_envs("ML1", args.task, meta_batch_size=20, total_tasks_per_cls=40, seed=args.seed)
     expert_class = "Sawyer" + "".join(part.capitalize() for part in args.task.removesuffix("-v3").split("-")) + "V3Policy"
-    agent = FixedAgent(getattr(policies, expert_class)(), args.expert_envs, envs.num_envs, envs.single_action_space.shape[0])
+    agent = FixedAgent(getattr(policies, expert_class)(), args.expert_envs, envs)
     mean_success, _, _ = metalearning_evaluation(
         agent, envs, num_evals=args.num_evals, adaptation_steps=1, adaptation_episodes=1, evaluation_episodes=3
     )

@@ -40,6 +40,7 @@ def _block(text: str, name: str) -> str:
 @pytest.mark.parametrize(
     "module, section",
     [("cheetah_reproduce", "cheetah"), ("mql_reproduce", "mql"), ("ml1_reproduce", "ml1"), ("report", "plans"),
+     ("metaworld_count_bias", "metaworld-count-bias"),
      ("report", "navigation-table4")],
 )  # fmt: skip
 def test_every_generated_section_of_the_results_page_is_what_the_run_files_give(module, section, monkeypatch):
