@@ -136,3 +136,51 @@ def test_the_family_declares_its_native_vec_env():
     assert isinstance(make_meta_vec_env("sb3_meta/Navigation2D-v0", n_envs=3).venv, Navigation2DVecEnv)
     assert isinstance(make_meta_vec_env("sb3_meta/Navigation2D-v0", n_envs=3, vec_env_cls=DummyVecEnv).venv, DummyVecEnv)
     assert _default_n_envs("sb3_meta/Navigation2D-v0", 40) == 40 and _default_n_envs("sb3_meta/AntDir-v0", 40) == 1
+
+
+@pytest.mark.parametrize("algo", ["MetaTRPO", "MetaPPO"])
+def test_a_constructors_default_width_is_widened_to_the_meta_batch(algo):
+    import warnings
+
+    cls = getattr(sb3_meta, algo)
+    env = sb3_meta.Navigation2DEnv(split="test", seed=3, max_episode_steps=7)
+    assert env.num_envs == 1 and env.remake is not None
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # widened, so no warning
+        model = cls("MlpPolicy", env, meta_batch_size=3, episodes_per_task=4, policy_kwargs={"net_arch": [8]})
+    wide = model.get_env()
+    assert wide.num_envs == 12 and isinstance(wide.venv, Navigation2DVecEnv)
+    assert wide.split == "test" and wide.venv.max_episode_steps == 7  # same split and env arguments
+    assert wide.sample_tasks(5) == sb3_meta.Navigation2DEnv(n_envs=12, split="test", seed=3).sample_tasks(5)  # same seed
+    given = cls("MlpPolicy", sb3_meta.Navigation2DEnv(), meta_batch_size=3, episodes_per_task=4, n_envs=6)
+    assert given.get_env().num_envs == 6  # the algorithm's n_envs sets the width
+
+
+def test_a_chosen_too_narrow_width_is_kept_with_a_warning_naming_n_envs():
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from sb3_meta import MetaTRPO
+
+    kwargs = {"meta_batch_size": 5, "episodes_per_task": 4, "policy_kwargs": {"net_arch": [8]}}
+    with pytest.warns(UserWarning, match=r"has 2 sub-env\(s\) for the 5 x 4 episodes.*pass n_envs=20"):
+        model = MetaTRPO("MlpPolicy", sb3_meta.Navigation2DEnv(n_envs=2), **kwargs)
+    assert model.get_env().num_envs == 2
+    with pytest.warns(UserWarning, match="pass n_envs=20"):  # not remade below a VecNormalize
+        model = MetaTRPO("MlpPolicy", VecNormalize(sb3_meta.Navigation2DEnv()), **kwargs)
+    assert isinstance(model.get_env(), VecNormalize) and model.get_env().num_envs == 1
+    # a DummyVecEnv of one sub-env (ML10Env()'s default): one sub-env per task batches the policy forward
+    with pytest.warns(UserWarning, match=r"DummyVecEnv.*pass n_envs=5 \(one sub-env per task\)"):
+        model = MetaTRPO("MlpPolicy", sb3_meta.Navigation2DEnv(vec_env_cls=DummyVecEnv), **kwargs)
+    assert model.get_env().num_envs == 1
+
+
+def test_a_wide_enough_env_gets_no_warning():
+    import warnings
+
+    from sb3_meta import MetaTRPO
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        MetaTRPO("MlpPolicy", sb3_meta.Navigation2DEnv(n_envs=20), meta_batch_size=5, episodes_per_task=4)
+        MetaTRPO("MlpPolicy", sb3_meta.Navigation2DEnv(n_envs=2, vec_env_cls=DummyVecEnv), meta_batch_size=5)
+        MetaTRPO("MlpPolicy", "sb3_meta/Navigation2D-v0", meta_batch_size=5, episodes_per_task=4)

@@ -126,7 +126,7 @@ def test_every_registered_family_has_an_exported_documented_constructor():
         names = [p.name for p in parameters]
         assert names == (["task_name"] if family.task_names else []) + ["split", "n_envs", "seed", "vec_env_cls", "kwargs"]
         defaults = [p.default for p in parameters if p.name in ("split", "n_envs", "seed", "vec_env_cls")]
-        assert defaults == ["train", 1, None, None]
+        assert defaults == ["train", None, None, None]  # n_envs: 1, or a meta-batch for a natively vectorized family
         assert pickle.loads(pickle.dumps(made[name])) is made[name]
     # ML1Env and MT1Env are one implementation
     assert sb3_meta.ML1Env.__code__ is sb3_meta.MT1Env.__code__

@@ -6,7 +6,7 @@ A task family is one env class that implements the :class:`~sb3_meta.common.task
     PointGoalEnv = register_task_family("my_package/PointGoal-v0", "my_package.envs:PointGoal", max_episode_steps=100)
 
 It registers the gymnasium id (``gym.make("my_package/PointGoal-v0")``) and returns the constructor
-``PointGoalEnv(split="train", n_envs=1, seed=None, vec_env_cls=None, **kwargs)``, which makes a
+``PointGoalEnv(split="train", n_envs=None, seed=None, vec_env_cls=None, **kwargs)``, which makes a
 :class:`~sb3_meta.vec_env.TaskVecEnv` through :func:`~sb3_meta.vec_env.make_meta_vec_env`.
 sb3_meta's own families are registered the same way at the end of this module; their constructors
 (``Navigation2DEnv``, ``ML10Env``...) are importable from ``sb3_meta`` and ``sb3_meta.envs``.
@@ -18,6 +18,7 @@ draws the task set (``constructor_seeds_tasks = True``, MetaWorld). See :mod:`sb
 
 from __future__ import annotations
 
+import functools
 import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -121,7 +122,7 @@ def register_task_family(
     :param task_label: what a task name names, for the error at an unknown one (``"MetaWorld task"``)
     :param summary: a line about the family for the constructor's docstring
     :param kwargs: constructor arguments registered with the id (``gym.register``'s ``kwargs``)
-    :return: the constructor, ``(split="train", n_envs=1, seed=None, vec_env_cls=None, **kwargs) -> TaskVecEnv``
+    :return: the constructor, ``(split="train", n_envs=None, seed=None, vec_env_cls=None, **kwargs) -> TaskVecEnv``
         (``task_name`` first for a family of named variants)
     """
     task_names = tuple(task_names)
@@ -207,17 +208,39 @@ def _default_constructor_name(env_id: str) -> str:
 
 
 def _make(
-    env_id: str, split: str, n_envs: int, seed: int | None, vec_env_cls: type[VecEnv] | None, **kwargs: Any
+    env_id: str, split: str, n_envs: int | None, seed: int | None, vec_env_cls: type[VecEnv] | None, **kwargs: Any
 ) -> TaskVecEnv:
     vec_env_kwargs = kwargs.pop("vec_env_kwargs", None)
     check_finite = kwargs.pop("check_finite", True)
     env_kwargs = {**kwargs.pop("env_kwargs", {}), **kwargs}
-    return make_meta_vec_env(env_id, n_envs, split, seed, vec_env_cls, env_kwargs, vec_env_kwargs, check_finite=check_finite)
+    env = make_meta_vec_env(
+        env_id,
+        1 if n_envs is None else n_envs,
+        split,
+        seed,
+        vec_env_cls,
+        env_kwargs,
+        vec_env_kwargs,
+        check_finite=check_finite,
+    )
+    if n_envs is None:  # the width is the library's to choose: a meta-algorithm may widen the env to its meta-batch
+        env.remake = functools.partial(
+            make_meta_vec_env,
+            env_id,
+            split=split,
+            seed=seed,
+            vec_env_cls=vec_env_cls,
+            env_kwargs=env_kwargs,
+            vec_env_kwargs=vec_env_kwargs,
+            check_finite=check_finite,
+        )
+    return env
 
 
 _CONSTRUCTOR_PARAMS = """
     :param split: the split tasks are sampled from (``"train"`` or ``"test"``)
-    :param n_envs: number of sub-environments
+    :param n_envs: number of sub-environments (default: 1; a natively vectorized family's env, such as
+        ``Navigation2DEnv()``, given to ``MetaTRPO`` / ``MetaPPO`` is then made as wide as their meta-batch)
     :param seed: seeds task sampling and resets
     :param vec_env_cls: VecEnv class (default: the family's native one, else ``DummyVecEnv``)
     :param kwargs: the env's constructor arguments (and ``env_kwargs``, ``vec_env_kwargs``, ``check_finite``: see
@@ -233,7 +256,7 @@ def _make_constructor(family: TaskFamily) -> Callable[..., TaskVecEnv]:
         def named_variant(
             task_name: str,
             split: str = "train",
-            n_envs: int = 1,
+            n_envs: int | None = None,
             seed: int | None = None,
             vec_env_cls: type[VecEnv] | None = None,
             **kwargs: Any,
@@ -245,7 +268,7 @@ def _make_constructor(family: TaskFamily) -> Callable[..., TaskVecEnv]:
 
         def single(
             split: str = "train",
-            n_envs: int = 1,
+            n_envs: int | None = None,
             seed: int | None = None,
             vec_env_cls: type[VecEnv] | None = None,
             **kwargs: Any,

@@ -42,6 +42,7 @@ from sb3_meta.maml.checks import check_loss_weights, check_observation_space, ch
 from sb3_meta.maml.inner_loop import InnerLoopMixin, Params, PostAdaptationTerms, StepSizeSchedule
 from sb3_meta.maml.policies import AdaptedPolicy, MAMLTaskPolicies, MlpPolicy
 from sb3_meta.vec_env import TaskVecEnv, as_task_vec_env, get_task_vec_env
+from sb3_meta.vec_env.make import fit_to_meta_batch
 
 __all__ = ["AdaptedPolicy", "MetaOnPolicyAlgorithm", "PostAdaptationTerms"]
 
@@ -86,8 +87,10 @@ class MetaOnPolicyAlgorithm(InnerLoopMixin, AtomicSaveLoadMixin, BaseAlgorithm):
     :param update_threads: torch threads of the meta-update only, set and restored around it (``None``: unchanged).
         Sampling stays at the process's setting (one thread is fastest for its small forwards); on a machine
         whose cores the sampler leaves idle (a ``RayVecEnv`` elsewhere, or sampling done) the update can use them
-    :param n_envs: sub-environments when ``env`` is an id (default: ``meta_batch_size * episodes_per_task``
-        for natively vectorized families, else 1)
+    :param n_envs: sub-environments when ``env`` is an id, or a natively vectorized family's env whose constructor
+        was left to choose its width (``Navigation2DEnv()``); default: ``meta_batch_size * episodes_per_task`` for
+        natively vectorized families, else 1. A too-narrow env gets a warning naming the ``n_envs`` to pass
+        (:func:`~sb3_meta.vec_env.make.fit_to_meta_batch`)
     :param tensorboard_log: TensorBoard log folder
     :param policy_kwargs: passed to the policy
     :param verbose: 0 silent, 1 info
@@ -152,6 +155,8 @@ class MetaOnPolicyAlgorithm(InnerLoopMixin, AtomicSaveLoadMixin, BaseAlgorithm):
         check_policy(policy)
         if env is not None:  # None only while loading a saved model
             env = as_task_vec_env(env, n_envs or _default_n_envs(env, meta_batch_size * episodes_per_task), seed)
+            if _init_setup_model:  # not in SB3's load, which builds the model with default arguments first
+                env = fit_to_meta_batch(env, meta_batch_size, episodes_per_task, n_envs, type(self).__name__, verbose)
             check_observation_space(env.observation_space)
         super().__init__(
             policy,

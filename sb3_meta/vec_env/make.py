@@ -17,18 +17,26 @@ registry entry) and works for any gymnasium id whose entry point declares them.
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from collections.abc import Callable
 from typing import Any, cast
 
 import gymnasium as gym
 from gymnasium.envs.registration import EnvSpec, load_env_creator
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper, VecNormalize, unwrap_vec_wrapper
+from stable_baselines3.common.vec_env import (
+    DummyVecEnv,
+    SubprocVecEnv,
+    VecEnv,
+    VecEnvWrapper,
+    VecNormalize,
+    unwrap_vec_wrapper,
+)
 
 from sb3_meta.common.checks import check_count
 from sb3_meta.common.tasks import is_meta_env
-from sb3_meta.vec_env.task_vec_env import TaskVecEnv, check_meta_vec_env
+from sb3_meta.vec_env.task_vec_env import TaskVecEnv, check_meta_vec_env, get_task_vec_env
 
-__all__ = ["as_task_vec_env", "make_meta_vec_env", "native_vec_env"]
+__all__ = ["as_task_vec_env", "fit_to_meta_batch", "make_meta_vec_env", "native_vec_env"]
 
 
 def _env_creator(spec: EnvSpec) -> Any:
@@ -159,6 +167,61 @@ def as_task_vec_env(env: Any, n_envs: int | None, seed: int | None) -> TaskVecEn
         "(sample_tasks(n, split, seed), set_task(task), get_task()), e.g. sb3_meta.Navigation2DEnv() or "
         "gym.make('sb3_meta/HalfCheetahDir-v0')."
     )
+
+
+def fit_to_meta_batch(
+    env: TaskVecEnv, meta_batch_size: int, episodes_per_task: int, n_envs: int | None, owner: str, verbose: int = 0
+) -> TaskVecEnv:
+    """The env a meta-algorithm collects on: ``env``, or ``env`` made again as wide as a meta-batch.
+
+    A meta-iteration collects ``meta_batch_size * episodes_per_task`` episodes per round, shared out among the
+    sub-envs; with fewer sub-envs they run one after another. A natively vectorized VecEnv (one that steps all its
+    sub-envs in one call, such as ``Navigation2DVecEnv``: anything but SB3's ``DummyVecEnv`` / ``SubprocVecEnv`` and
+    sb3_meta's ``RayVecEnv``) runs them side by side at almost no cost per sub-env, so:
+
+    - a natively vectorized ``env`` whose width was left to its constructor (:attr:`TaskVecEnv.remake` is set) is
+      made again with ``n_envs`` (default: one sub-env per episode of a round) sub-envs; ``verbose >= 1`` says so;
+    - a narrower natively vectorized ``env`` whose width was chosen gets a ``UserWarning`` naming the ``n_envs`` to
+      pass, and so does a ``DummyVecEnv`` of a single sub-env (a wider one batches the policy forward over the
+      tasks: ``n_envs=meta_batch_size``). Process-based VecEnvs are left as their user sized them.
+
+    :param env: the TaskVecEnv the algorithm was given or made from an env id (or a ``VecNormalize`` of one: never
+        remade)
+    :param meta_batch_size: tasks per meta-iteration
+    :param episodes_per_task: episodes per task and round
+    :param n_envs: the algorithm's ``n_envs`` argument (``None``: not given)
+    :param owner: the algorithm's name, for the messages
+    :param verbose: 1 prints a widened env's new width
+    :return: ``env`` or its wider remake (``env`` itself is closed then)
+    """
+    episodes = meta_batch_size * episodes_per_task
+    base = get_task_vec_env(env).venv  # below a VecNormalize, if any
+    while isinstance(base, VecEnvWrapper):
+        base = base.venv
+    from sb3_meta.vec_env.ray_vec_env import RayVecEnv
+
+    native = not isinstance(base, (DummyVecEnv, SubprocVecEnv, RayVecEnv))
+    target = n_envs or episodes
+    if native and type(env) is TaskVecEnv and env.remake is not None and env.num_envs < target:  # not below wrappers
+        wider = env.remake(target)
+        if verbose >= 1:
+            print(f"{owner}: {env.num_envs} -> {target} sub-envs of the natively vectorized {type(base).__name__}")
+        env.close()
+        return wider
+    name = type(base).__name__
+    if native and env.num_envs < episodes:
+        advice = f"pass n_envs={episodes}, e.g. sb3_meta.Navigation2DEnv(n_envs={episodes}) (a natively vectorized env)"
+    elif isinstance(base, DummyVecEnv) and env.num_envs == 1 and meta_batch_size > 1:
+        advice = f"pass n_envs={meta_batch_size} (one sub-env per task), e.g. sb3_meta.ML10Env(n_envs={meta_batch_size})"
+    else:
+        return env
+    warnings.warn(
+        f"{owner}: the env ({name}) has {env.num_envs} sub-env(s) for the {meta_batch_size} x {episodes_per_task} "
+        f"episodes of a meta-iteration's round, so they run one after another: {advice}.",
+        UserWarning,
+        stacklevel=4,  # the user's MetaTRPO(...) / MetaPPO(...) line
+    )
+    return env
 
 
 def _has_wrapper_attr(env: Any, name: str) -> bool:

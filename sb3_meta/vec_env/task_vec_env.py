@@ -5,7 +5,7 @@ from __future__ import annotations
 import contextlib
 import math
 from collections import deque
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, cast
 
@@ -67,11 +67,18 @@ def _check_hashable(task: Any) -> None:
         ) from error
 
 
-def get_task_vec_env(env: VecEnv) -> TaskVecEnv:
+def get_task_vec_env(env: VecEnv | None) -> TaskVecEnv:
     """The :class:`TaskVecEnv` of ``env``: ``env`` itself, or the one below its wrappers (``VecNormalize(TaskVecEnv(...))``).
 
     Tasks are set and episodes recorded there; observations and rewards still go through ``env``.
+    ``env=None`` (a model loaded without an env, ``model.env``) raises a ``ValueError`` saying how to give one.
     """
+    if env is None:
+        raise ValueError(
+            "No env to run on: this model was loaded without an env. Pass env= (a task distribution such as "
+            "sb3_meta.Navigation2DEnv(n_envs=400), or an env id such as 'sb3_meta/Navigation2D-v0'), or load it "
+            "with one, e.g. MetaTRPO.load(path, env=...)."
+        )
     found = unwrap_vec_wrapper(env, TaskVecEnv)
     if found is None:
         raise TypeError(
@@ -117,6 +124,11 @@ class TaskVecEnv(VecMonitor):
     :param max_episode_records: how many completed episodes :attr:`episodes` keeps at most
     :param resample: ``"never"``, ``"episode"`` or ``k``: when sub-envs get fresh tasks by themselves (see above)
     """
+
+    #: ``remake(n)`` makes this env again with ``n`` sub-envs (same id, split, seed and env arguments). The family
+    #: constructors (``Navigation2DEnv()``...) set it when their ``n_envs`` is left at its default; a meta-algorithm
+    #: then widens a natively vectorized one to its meta-batch (:func:`~sb3_meta.vec_env.make.fit_to_meta_batch`).
+    remake: Callable[[int], TaskVecEnv] | None = None
 
     def __init__(
         self,
