@@ -1,7 +1,27 @@
-"""The README and the docs pages: generated tables up to date, relative links that resolve, no internal wording;
-and the run-file handling of the benchmark scripts that generate them."""
+"""The README and the docs pages: every code block runs, generated tables up to date, relative links that resolve, no
+internal wording; and the run-file handling of the benchmark scripts that generate them.
 
+How a page's code blocks are tested (``test_every_python_block_runs``):
+
+- Every fenced ```` ```python ```` block runs, in page order, in one namespace per page (a page reads as one
+  script), in a temporary working directory. A block that is not Python says so by its language (```` ```bash ````,
+  ```` ```yaml ````, MyST directives such as ```` ```{note} ````): ``NOT_PYTHON`` lists the accepted ones, and any
+  other language fails ``test_every_code_block_is_python_or_marked``.
+- Markers are HTML comments on the lines just above a block (invisible on the rendered site):
+
+  - ``<!-- docs-test: setup`` ... ``-->``: the Python between them runs before the block, e.g. to make the
+    ``model`` a fragment continues from (``docs/guide/meta_test.md``);
+  - ``<!-- docs-test: skip REASON -->``: the block is not run; the reason says what tests it instead.
+
+- Budgets shrink (``tiny_budgets``): ``learn`` runs one meta-iteration (MAML / ANIL) or 300 steps (MQL),
+  ``meta_batch_size`` / ``episodes_per_task`` / ``n_tasks`` are capped at 2 (``n_tasks`` not with ``batch_timesteps``) and ML3's experiments at 2
+  iterations, so that a page that trains for minutes as written runs in seconds with the same calls.
+- A page whose blocks another test file runs as written is listed in ``RUN_ELSEWHERE``.
+"""
+
+import functools
 import importlib.util
+import inspect
 import pathlib
 import re
 import sys
@@ -66,14 +86,142 @@ def test_no_internal_wording_or_absolute_paths(page):
     assert "/work/" not in text and "../shared" not in text, page.name
 
 
-def test_the_task_distribution_guide_runs_as_written():
-    pytest.importorskip("mujoco")
-    guide = ROOT / "docs" / "guide" / "task_distributions.md"
-    blocks = re.findall(r"```python\n(.*?)```", guide.read_text(), flags=re.S)
-    assert len(blocks) == 2
-    namespace: dict = {}
-    for index, block in enumerate(blocks):
-        exec(compile(block, f"{guide}:block{index}", "exec"), namespace)
+NOT_PYTHON = {"bash", "yaml", "text", "{eval-rst}", "{toctree}", "{note}", "{include}"}
+RUN_ELSEWHERE = {"docs/guide/custom_family.md": "tests/test_custom_family.py"}
+FENCE = re.compile(r"^```(\S*)[^\n]*\n(.*?)^```\s*$", flags=re.S | re.M)
+MARKER = re.compile(r"<!-- docs-test: (setup|skip)(.*?)-->\s*$", flags=re.S)
+CODE_PAGES = [page for page in PAGES if page.name != "CHANGELOG.md"]
+#: optional packages a page's blocks import (the test is skipped without them)
+PAGE_NEEDS = {
+    "README.md": ("mujoco", "metaworld"),
+    "docs/guide/task_distributions.md": ("mujoco",),
+    "docs/guide/watch.md": ("mujoco", "matplotlib"),
+    "docs/algorithms/meta_ppo.md": ("mujoco",),
+    "docs/algorithms/mql.md": ("mujoco",),
+    "docs/guide/quickstart.md": ("matplotlib",),
+    "docs/guide/meta_test.md": ("matplotlib",),
+}
+#: pages whose blocks take longer than a few seconds with tiny budgets (MuJoCo or MetaWorld envs, MQL, ML3)
+SLOW_PAGES = {"README.md", "docs/algorithms/mql.md", "docs/algorithms/meta_ppo.md", "docs/algorithms/ml3.md"}
+
+
+def code_blocks(page: pathlib.Path) -> list[tuple[str, str, str | None, str]]:
+    """``(language, code, marker, marker text)`` of every fenced block of ``page``, in order."""
+    text = page.read_text()
+    blocks = []
+    for match in FENCE.finditer(text):
+        before = text[: match.start()].rstrip()
+        marker = MARKER.search(before[-2000:])
+        kind, body = (marker.group(1), marker.group(2)) if marker and before.endswith("-->") else (None, "")
+        blocks.append((match.group(1), match.group(2), kind, body))
+    return blocks
+
+
+def _rel(page: pathlib.Path) -> str:
+    return page.relative_to(ROOT).as_posix()
+
+
+def _capped(function, **caps):
+    """``function`` with its integer arguments ``caps`` lowered to at most the given values."""
+    signature = inspect.signature(function)
+
+    @functools.wraps(function)
+    def capped(*args, **kwargs):
+        bound = signature.bind(*args, **kwargs)
+        bound.apply_defaults()
+        for name, cap in caps.items():
+            value = bound.arguments.get(name)
+            if isinstance(value, int) and not isinstance(value, bool) and value > cap:
+                bound.arguments[name] = cap
+        return function(*bound.args, **bound.kwargs)
+
+    return capped
+
+
+@pytest.fixture
+def tiny_budgets(monkeypatch, tmp_path):
+    """The docs' calls as written, with small budgets (see the module docstring), in a temporary directory."""
+    import matplotlib
+
+    import sb3_meta
+    import sb3_meta.common.evaluation as evaluation
+    import sb3_meta.ml3.experiments as experiments
+    from sb3_meta.maml.base import MetaOnPolicyAlgorithm
+    from sb3_meta.mql import MQL
+
+    matplotlib.use("Agg")
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(MetaOnPolicyAlgorithm, "learn", _capped(MetaOnPolicyAlgorithm.learn, total_timesteps=1))
+    init = _capped(MetaOnPolicyAlgorithm.__init__, meta_batch_size=2, episodes_per_task=2)
+    monkeypatch.setattr(MetaOnPolicyAlgorithm, "__init__", init)
+    monkeypatch.setattr(MQL, "learn", _capped(MQL.learn, total_timesteps=300))
+    capped_evaluation = _capped(evaluation.evaluate_adaptation, n_tasks=2, episodes_per_task=2)
+    evaluate = evaluation.evaluate_adaptation
+
+    def small_evaluation(*args, **kwargs):  # MAML's batch protocol as written: its batch must hold whole episodes
+        return (evaluate if kwargs.get("batch_timesteps") else capped_evaluation)(*args, **kwargs)
+
+    monkeypatch.setattr(evaluation, "evaluate_adaptation", small_evaluation)
+    monkeypatch.setattr(sb3_meta, "evaluate_adaptation", small_evaluation)
+    caps = {"meta_iterations": 2, "test_steps": 2, "n_test_tasks": 2, "n_points": 100}
+    for name in ("sine_experiment", "shaping_experiment"):
+        monkeypatch.setattr(experiments, name, _capped(getattr(experiments, name), **caps))
+
+
+def run_page(page: pathlib.Path) -> dict:
+    """Run the Python blocks of ``page`` in order in one namespace (setup markers first); return the namespace."""
+    namespace: dict = {"__name__": f"docs_{page.stem}"}
+    for index, (language, code, marker, body) in enumerate(code_blocks(page)):
+        if language != "python" or marker == "skip":
+            continue
+        if marker == "setup":
+            exec(compile(body, f"{page}:setup{index}", "exec"), namespace)
+        exec(compile(code, f"{page}:block{index}", "exec"), namespace)
+    return namespace
+
+
+@pytest.mark.parametrize("page", CODE_PAGES, ids=_rel)
+def test_every_code_block_is_python_or_marked(page):
+    for language, code, marker, body in code_blocks(page):
+        assert language == "python" or language in NOT_PYTHON, f"{_rel(page)}: a ```{language} block (see NOT_PYTHON)"
+        if marker == "skip":
+            assert body.strip(), f"{_rel(page)}: a skipped block gives its reason"
+        if language == "python":
+            compile(code, str(page), "exec")  # skipped blocks are still valid Python
+
+
+def _page_params():
+    for page in CODE_PAGES:
+        if not any(language == "python" for language, *_ in code_blocks(page)) or _rel(page) in RUN_ELSEWHERE:
+            continue
+        marks = [pytest.mark.slow] if _rel(page) in SLOW_PAGES else []
+        yield pytest.param(page, id=_rel(page), marks=marks)
+
+
+def test_the_pages_run_elsewhere_are_run_there():
+    for page, test_file in RUN_ELSEWHERE.items():
+        assert page.rsplit("/", 1)[-1] in (ROOT / test_file).read_text()
+
+
+@pytest.mark.parametrize("page", list(_page_params()))
+def test_every_python_block_runs(page, tiny_budgets):
+    for module in PAGE_NEEDS.get(_rel(page), ()):
+        pytest.importorskip(module)
+    namespace = run_page(page)
+    check = PAGE_CHECKS.get(_rel(page))
+    if check is not None:
+        check(namespace)
+
+
+def _check_task_distributions(namespace: dict) -> None:
     assert len(namespace["tasks"]) == 4 and namespace["env"].num_envs == 4
     episodes = namespace["env"].episodes_by_task()
     assert set(episodes) == set(namespace["tasks"]) and all(len(e) >= 1 for e in episodes.values())
+
+
+def _check_quickstart(namespace: dict) -> None:
+    assert pathlib.Path("maml_navigation.zip").exists() and pathlib.Path("adaptation.png").stat().st_size > 0
+    assert namespace["action"].shape == (800, 2)  # one action per sub-env of the test env
+
+
+PAGE_CHECKS = {"docs/guide/task_distributions.md": _check_task_distributions, "docs/guide/quickstart.md": _check_quickstart}

@@ -187,6 +187,25 @@ def test_unreadable_models_get_a_clear_error(tmp_path):
         MetaPPO.load(tmp_path / "missing.zip")
 
 
+def test_a_readable_model_on_an_env_with_other_spaces_is_told_the_env_does_not_fit(tmp_path):
+    MetaTRPO("MlpPolicy", navigation(), **MAML_KWARGS).save(tmp_path / "model")
+    with pytest.raises(ValueError, match=r"The env does not fit the MetaTRPO model in .*Action spaces do not match") as info:
+        MetaTRPO.load(tmp_path / "model", env=navigation(normalize_actions=False))  # other action bounds
+    assert "not a readable" not in str(info.value)
+
+
+def test_a_model_loaded_without_an_env_says_to_pass_one(tmp_path):
+    MetaTRPO("MlpPolicy", navigation(), **MAML_KWARGS).save(tmp_path / "model")
+    model = MetaTRPO.load(tmp_path / "model")
+    assert model.get_env() is None
+    with pytest.raises(ValueError, match=r"loaded without an env\. Pass env= .* or an env id"):
+        evaluate_adaptation(model, split="test", n_tasks=2, adapt_steps=(0, 1))
+    with pytest.raises(ValueError, match="loaded without an env"):
+        model.adapt(task=GoalTask((0.3, -0.2)), n_steps=1)
+    result = evaluate_adaptation(model, "sb3_meta/Navigation2D-v0", n_tasks=2, adapt_steps=(0, 1), episodes_per_task=2)
+    assert len(result.tasks) == 2 and np.isfinite(result.returns[1]).all()
+
+
 # --------------------------------------------------------------------------------------------------------------------
 # Non-finite values
 # --------------------------------------------------------------------------------------------------------------------

@@ -15,7 +15,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecNormalize, sync_envs_nor
 from sb3_meta.common.buffers import EpisodeBatch
 from sb3_meta.common.checks import check_count
 from sb3_meta.common.meta_learner import MetaLearner, run_meta_test
-from sb3_meta.vec_env import as_task_vec_env, get_task_vec_env
+from sb3_meta.vec_env import as_task_vec_env, get_task_vec_env, native_vec_env
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -141,8 +141,9 @@ def evaluate_adaptation(
     over-represented). The model's meta-parameters are not changed.
 
     :param model: a :class:`~sb3_meta.common.meta_learner.MetaLearner` (MetaTRPO, MetaPPO, MQL...)
-    :param env: the task distribution (default: the model's env): a TaskVecEnv, a VecEnv of ``MetaEnv`` s, a
-        ``MetaEnv`` or an env id, as ``learn()`` accepts
+    :param env: the task distribution (default: the model's env; a model loaded without one needs it): a TaskVecEnv,
+        a VecEnv of ``MetaEnv`` s, a ``MetaEnv`` or an env id, as ``learn()`` accepts (an id of a natively vectorized
+        family is made with one sub-env per episode of the tasks)
     :param split: the split to draw tasks from (``"test"`` for held-out tasks)
     :param n_tasks: how many tasks
     :param adapt_steps: the numbers of inner steps to report (0 = before adaptation)
@@ -162,7 +163,11 @@ def evaluate_adaptation(
     frozen while evaluating (and copied from the model's env first when ``env`` is another one), as in SB3's
     ``EvalCallback``.
     """
+    if isinstance(env, str):  # an id: a natively vectorized family runs every task's episodes side by side
+        width = (n_tasks if tasks is None else len(tasks)) * (episodes_per_task or getattr(model, "episodes_per_task", 1))
+        env = as_task_vec_env(env, width if native_vec_env(env) is not None else None, None)
     env = model.env if env is None else as_task_vec_env(env, None, None)  # any VecEnv of MetaEnvs, as learn() takes
+    get_task_vec_env(env)  # a model loaded without an env, and none given, fails here with how to give one
     if not isinstance(adapt_steps, Sequence) or isinstance(adapt_steps, str) or not adapt_steps:
         raise ValueError(f"adapt_steps must be a non-empty sequence of non-negative integers, got {adapt_steps!r}.")
     steps = tuple(sorted({check_count("adapt_steps", k, minimum=0) for k in adapt_steps}))

@@ -8,7 +8,8 @@
 - the archive records the class that saved it, so loading a ``MetaPPO`` file as ``MetaTRPO`` says so
   instead of failing deep inside the optimizer state;
 - a file that is not a readable model of the class (truncated, not a zip, a corrupt ``.pth``, a
-  missing ``pytorch_variables.pth``) gets a ``ValueError`` that names the file and what is wrong.
+  missing ``pytorch_variables.pth``) gets a ``ValueError`` that names the file and what is wrong;
+- a readable file loaded onto an env with other spaces gets a ``ValueError`` that says the env does not fit.
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ __all__ = ["AtomicSaveLoadMixin", "saved_algorithm"]
 SelfMixin = TypeVar("SelfMixin", bound="AtomicSaveLoadMixin")
 #: The key of the data file under which the saving class's name is stored.
 CLASS_KEY = "sb3_meta_algorithm"
+#: How SB3's ``check_for_correct_spaces`` starts the ``ValueError`` it raises when ``load``'s env has other spaces.
+_SPACES_MISMATCH = ("Observation spaces do not match", "Action spaces do not match")
 
 
 def _with_suffix(path: str | pathlib.Path, suffix: str) -> pathlib.Path:
@@ -109,6 +112,12 @@ class AtomicSaveLoadMixin:
         except (zipfile.BadZipFile, KeyError, EOFError, AssertionError, RuntimeError, pickle.UnpicklingError) as error:
             raise ValueError(f"{path!s} is not a readable {cls.__name__} model ({type(error).__name__}: {error}).") from error
         except ValueError as error:
+            if str(error).startswith(_SPACES_MISMATCH):  # SB3's check_for_correct_spaces: the file was read, the env is wrong
+                raise ValueError(
+                    f"The env does not fit the {cls.__name__} model in {path!s}: {error}. The model was trained on "
+                    "another task family (or other env arguments); pass an env with its observation and action spaces, "
+                    "or none (then give one to evaluate_adaptation / adapt / set_env)."
+                ) from error
             raise ValueError(f"{path!s} is not a readable {cls.__name__} model: {error}") from error
         if not isinstance(model, cls):
             raise ValueError(f"{path!s} holds a {type(model).__name__}, not a {cls.__name__}.")
