@@ -13,9 +13,10 @@ How a page's code blocks are tested (``test_every_python_block_runs``):
     ``model`` a fragment continues from (``docs/guide/meta_test.md``);
   - ``<!-- docs-test: skip REASON -->``: the block is not run; the reason says what tests it instead.
 
-- Budgets shrink (``tiny_budgets``): ``learn`` runs one meta-iteration (MAML / ANIL) or 300 steps (MQL),
-  ``meta_batch_size`` / ``episodes_per_task`` / ``n_tasks`` are capped at 2 (``n_tasks`` not with ``batch_timesteps``) and ML3's experiments at 2
-  iterations, so that a page that trains for minutes as written runs in seconds with the same calls.
+- Budgets shrink (``tiny_budgets``): ``learn`` runs one meta-iteration (MAML / ANIL) or 300 steps (MQL, with
+  batches of 32 and 5 + 5 adaptation steps); ``meta_batch_size``, ``episodes_per_task`` and ``n_tasks`` (but not
+  with ``batch_timesteps``) are capped at 2, ML3's experiments at 2 iterations. A page that trains for minutes as
+  written runs in seconds with the same calls (all pages: ~40 s of CPU time).
 - A page whose blocks another test file runs as written is listed in ``RUN_ELSEWHERE``.
 """
 
@@ -89,7 +90,7 @@ def test_no_internal_wording_or_absolute_paths(page):
 NOT_PYTHON = {"bash", "yaml", "text", "{eval-rst}", "{toctree}", "{note}", "{include}"}
 RUN_ELSEWHERE = {"docs/guide/custom_family.md": "tests/test_custom_family.py"}
 FENCE = re.compile(r"^```(\S*)[^\n]*\n(.*?)^```\s*$", flags=re.S | re.M)
-MARKER = re.compile(r"<!-- docs-test: (setup|skip)(.*?)-->\s*$", flags=re.S)
+MARKER = re.compile(r"<!-- docs-test: (setup|skip)(.*)-->", flags=re.S)
 CODE_PAGES = [page for page in PAGES if page.name != "CHANGELOG.md"]
 #: optional packages a page's blocks import (the test is skipped without them)
 PAGE_NEEDS = {
@@ -101,8 +102,6 @@ PAGE_NEEDS = {
     "docs/guide/quickstart.md": ("matplotlib",),
     "docs/guide/meta_test.md": ("matplotlib",),
 }
-#: pages whose blocks take longer than a few seconds with tiny budgets (MuJoCo or MetaWorld envs, MQL, ML3)
-SLOW_PAGES = {"README.md", "docs/algorithms/mql.md", "docs/algorithms/meta_ppo.md", "docs/algorithms/ml3.md"}
 
 
 def code_blocks(page: pathlib.Path) -> list[tuple[str, str, str | None, str]]:
@@ -111,8 +110,8 @@ def code_blocks(page: pathlib.Path) -> list[tuple[str, str, str | None, str]]:
     blocks = []
     for match in FENCE.finditer(text):
         before = text[: match.start()].rstrip()
-        marker = MARKER.search(before[-2000:])
-        kind, body = (marker.group(1), marker.group(2)) if marker and before.endswith("-->") else (None, "")
+        marker = MARKER.fullmatch(before[before.rfind("<!--") :]) if before.endswith("-->") else None
+        kind, body = (marker.group(1), marker.group(2)) if marker else (None, "")
         blocks.append((match.group(1), match.group(2), kind, body))
     return blocks
 
@@ -155,6 +154,8 @@ def tiny_budgets(monkeypatch, tmp_path):
     init = _capped(MetaOnPolicyAlgorithm.__init__, meta_batch_size=2, episodes_per_task=2)
     monkeypatch.setattr(MetaOnPolicyAlgorithm, "__init__", init)
     monkeypatch.setattr(MQL, "learn", _capped(MQL.learn, total_timesteps=300))
+    mql_init = _capped(MQL.__init__, batch_size=32, adaptation_new_steps=5, adaptation_meta_steps=5)
+    monkeypatch.setattr(MQL, "__init__", mql_init)
     capped_evaluation = _capped(evaluation.evaluate_adaptation, n_tasks=2, episodes_per_task=2)
     evaluate = evaluation.evaluate_adaptation
 
@@ -194,8 +195,7 @@ def _page_params():
     for page in CODE_PAGES:
         if not any(language == "python" for language, *_ in code_blocks(page)) or _rel(page) in RUN_ELSEWHERE:
             continue
-        marks = [pytest.mark.slow] if _rel(page) in SLOW_PAGES else []
-        yield pytest.param(page, id=_rel(page), marks=marks)
+        yield pytest.param(page, id=_rel(page))
 
 
 def test_the_pages_run_elsewhere_are_run_there():
