@@ -8,7 +8,7 @@ from gymnasium.utils.env_checker import check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-import sb3_meta  # noqa: F401  (registers the ids)
+import sb3_meta  # registers the ids
 from sb3_meta.common.tasks import GoalTask
 from sb3_meta.envs.navigation import Navigation2D, Navigation2DVecEnv
 
