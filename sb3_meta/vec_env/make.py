@@ -192,7 +192,7 @@ def fit_to_meta_batch(
     :param n_envs: the algorithm's ``n_envs`` argument (``None``: not given)
     :param owner: the algorithm's name, for the messages
     :param verbose: 1 prints a widened env's new width
-    :return: ``env`` or its wider remake (``env`` itself is closed then)
+    :return: ``env`` or its wider remake (``env`` itself is left as it is: still the caller's to use or close)
     """
     episodes = meta_batch_size * episodes_per_task
     base = get_task_vec_env(env).venv  # below a VecNormalize, if any
@@ -206,7 +206,6 @@ def fit_to_meta_batch(
         wider = env.remake(target)
         if verbose >= 1:
             print(f"{owner}: {env.num_envs} -> {target} sub-envs of the natively vectorized {type(base).__name__}")
-        env.close()
         return wider
     name = type(base).__name__
     if native and env.num_envs < episodes:
