@@ -25,7 +25,7 @@ from sb3_meta.common.save_util import AtomicSaveLoadMixin
 from sb3_meta.common.threads import torch_threads
 from sb3_meta.maml.checks import check_adapt_layers, check_loss_weights, check_observation_space, check_policy
 from sb3_meta.maml.policies import AdaptedPolicy, MAMLTaskPolicies, MlpPolicy
-from sb3_meta.vec_env import TaskVecEnv, as_task_vec_env, get_task_vec_env, native_vec_env
+from sb3_meta.vec_env import TaskVecEnv, as_task_vec_env, fit_to_meta_batch, get_task_vec_env, native_vec_env
 
 __all__ = ["MetaOnPolicyAlgorithm"]
 
@@ -59,10 +59,9 @@ class MetaOnPolicyAlgorithm(AtomicSaveLoadMixin, BaseAlgorithm):
     :param gae_lambda: GAE λ over complete episodes (1: Monte-Carlo returns minus the baseline)
     :param normalize_advantage: standardise advantages per task
     :param baseline_reg: ridge coefficient of the linear feature baseline
-    :param sample_without_replacement: draw each meta-batch's train tasks without replacement (a finite train split
-        must then hold ``meta_batch_size`` tasks); by default only while a finite split is large enough
+    :param sample_without_replacement: draw a meta-batch's tasks without replacement (default: while a finite split allows)
     :param update_threads: torch threads of the meta-update only, set and restored around it (``None``: unchanged)
-    :param n_envs: sub-envs when ``env`` is an id (default: one per episode of an iteration if the family is vectorized)
+    :param n_envs: sub-envs of an env id, or of a vectorized family's env left to choose (default: one per episode)
     :param tensorboard_log: TensorBoard log folder
     :param policy_kwargs: passed to the policy
     :param verbose: 0 silent, 1 info
@@ -116,13 +115,16 @@ class MetaOnPolicyAlgorithm(AtomicSaveLoadMixin, BaseAlgorithm):
         self.gamma = check_range("gamma", gamma, 0.0, 1.0)
         self.gae_lambda = check_range("gae_lambda", gae_lambda, 0.0, 1.0)
         self.baseline_reg = check_number("baseline_reg", baseline_reg, non_negative=True)
-        if not callable(learning_rate):
-            learning_rate = check_number("learning_rate", learning_rate, positive=True)
+        learning_rate = (
+            learning_rate if callable(learning_rate) else check_number("learning_rate", learning_rate, positive=True)
+        )
         n_envs = None if n_envs is None else check_count("n_envs", n_envs)
         check_policy(policy, policy_kwargs)
         if env is not None:  # None only while loading a saved model
             native = isinstance(env, str) and native_vec_env(env) is not None  # one sub-env per episode of an iteration
             env = as_task_vec_env(env, n_envs or (meta_batch_size * episodes_per_task if native else 1), seed)
+            if _init_setup_model:  # not in SB3's load, which builds the model with default arguments first
+                env = fit_to_meta_batch(env, meta_batch_size, episodes_per_task, n_envs, type(self).__name__, verbose)
             check_observation_space(env.observation_space)
         super().__init__(
             policy,
@@ -217,8 +219,7 @@ class MetaOnPolicyAlgorithm(AtomicSaveLoadMixin, BaseAlgorithm):
             chain.append(self._inner_loop(theta, batches, create_graph=False)[0][-1])
             return MAMLTaskPolicies(self, chain[-1])
 
-        counting = None if callback is None else on_step
-        run = run_meta_test(self, self.env, tasks, self.inner_steps, on_step=counting, adapt=adapt)
+        run = run_meta_test(self, self.env, tasks, self.inner_steps, on_step=None if callback is None else on_step, adapt=adapt)
         self._collect_time, self._env_time = run.collect_time, run.env_time
         if run.stopped:
             return None
