@@ -219,7 +219,7 @@ class MetaOnPolicyAlgorithm(AtomicSaveLoadMixin, BaseAlgorithm):
             chain.append(self._inner_loop(theta, batches, create_graph=False)[0][-1])
             return MAMLTaskPolicies(self, chain[-1])
 
-        run = run_meta_test(self, self.env, tasks, self.inner_steps, on_step=None if callback is None else on_step, adapt=adapt)
+        run = run_meta_test(self, self.env, tasks, self.inner_steps, on_step=on_step if callback else None, adapt=adapt)
         self._collect_time, self._env_time = run.collect_time, run.env_time
         if run.stopped:
             return None
