@@ -41,7 +41,7 @@ class MetaOnPolicyAlgorithm(AtomicSaveLoadMixin, BaseAlgorithm):
     sampled actions (the inner policy-gradient step needs them) and takes one inner step per round of episodes.
 
     :param policy: the policy (``"MlpPolicy"`` or an ``ActorCriticPolicy`` subclass)
-    :param env: a task distribution: a :class:`~sb3_meta.vec_env.TaskVecEnv`, a VecEnv of ``MetaEnv`` s, a ``MetaEnv``, an env id
+    :param env: a task distribution: a :class:`~sb3_meta.vec_env.TaskVecEnv`, a VecEnv of MetaEnvs, a ``MetaEnv``, an env id
     :param learning_rate: outer learning rate (used by MetaPPO)
     :param meta_batch_size: tasks per meta-iteration
     :param episodes_per_task: complete episodes per task and per inner step (and post-adaptation)
