@@ -23,6 +23,7 @@ import pathlib
 from typing import Any
 
 import numpy as np
+from report import write_results_section  # benchmarks/report.py
 
 ROOT = pathlib.Path(__file__).resolve().parent
 RESULT = ROOT / "results" / "metaworld_count_bias" / "result.json"
@@ -110,8 +111,6 @@ def run(args: argparse.Namespace) -> None:
 
 
 def report(args: argparse.Namespace | None) -> None:
-    from report import write_results_section  # benchmarks/report.py
-
     result = json.loads(RESULT.read_text())
     lines = [
         "## MetaWorld's own count on ML1: a note on its bias",

@@ -68,7 +68,7 @@ def test_every_generated_section_of_the_results_page_is_what_the_run_files_give(
     """Each generated block of docs/results.md, rebuilt from benchmarks/results/ (figures not written), equals the file."""
     results = (ROOT / "docs" / "results.md").read_text()
     benchmark = _benchmark_module(module)
-    monkeypatch.setattr(benchmark, "save_figure", lambda *args, **kwargs: None)
+    monkeypatch.setattr(benchmark, "save_figure", lambda *args, **kwargs: None, raising=False)
     if module == "report":
         for plot in ("plot_curves", "plot_paths", "plot_exact_vs_subsampled"):  # their image paths, nothing drawn
             monkeypatch.setattr(benchmark, plot, lambda *args: str(args[-1].relative_to(ROOT)))
