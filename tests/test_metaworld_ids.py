@@ -14,8 +14,9 @@ pytest.importorskip("metaworld")
 from conftest import TINY, TINY_STEPS
 
 from sb3_meta import MetaTRPO, evaluate_adaptation
+from sb3_meta.envs import is_metaworld_env, metaworld_task_vec_env
 from sb3_meta.envs.metaworld import MetaWorldEnv, get_benchmark
-from sb3_meta.vec_env import TaskVecEnv, as_task_vec_env, is_metaworld_env, metaworld_task_vec_env
+from sb3_meta.vec_env import TaskVecEnv, as_task_vec_env
 
 th.set_num_threads(1)
 HORIZON = 20

@@ -15,6 +15,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from sb3_meta.envs import registration as _registration
+from sb3_meta.envs.metaworld_ids import is_metaworld_env, metaworld_task_vec_env
 from sb3_meta.envs.navigation import Navigation2D, Navigation2DVecEnv
 from sb3_meta.envs.registration import TaskFamily, register_envs, register_task_family, task_families
 
@@ -27,6 +28,8 @@ __all__ = [
     "Navigation2D",
     "Navigation2DVecEnv",
     "TaskFamily",
+    "is_metaworld_env",
+    "metaworld_task_vec_env",
     "register_envs",
     "register_task_family",
     "task_families",

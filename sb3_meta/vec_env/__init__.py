@@ -1,7 +1,6 @@
 """Task-sampling VecEnvs."""
 
 from sb3_meta.vec_env.make import as_task_vec_env, fit_to_meta_batch, make_meta_vec_env, native_vec_env
-from sb3_meta.vec_env.metaworld_ids import is_metaworld_env, metaworld_task_vec_env
 from sb3_meta.vec_env.ray_vec_env import RayVecEnv
 from sb3_meta.vec_env.subproc_vec_env import GuardedSubprocVecEnv
 from sb3_meta.vec_env.task_vec_env import EpisodeRecord, TaskVecEnv, check_meta_vec_env, get_task_vec_env
@@ -15,8 +14,6 @@ __all__ = [
     "check_meta_vec_env",
     "fit_to_meta_batch",
     "get_task_vec_env",
-    "is_metaworld_env",
     "make_meta_vec_env",
-    "metaworld_task_vec_env",
     "native_vec_env",
 ]

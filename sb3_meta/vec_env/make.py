@@ -34,7 +34,6 @@ from stable_baselines3.common.vec_env import (
 
 from sb3_meta.common.checks import check_count
 from sb3_meta.common.tasks import is_meta_env
-from sb3_meta.vec_env.metaworld_ids import gymnasium_vector_env_hint, is_metaworld_env, metaworld_task_vec_env
 from sb3_meta.vec_env.subproc_vec_env import GuardedSubprocVecEnv
 from sb3_meta.vec_env.task_vec_env import TaskVecEnv, check_meta_vec_env, get_task_vec_env
 
@@ -143,12 +142,30 @@ def make_meta_vec_env(
     return env
 
 
+#: Converters of other libraries' task envs into a TaskVecEnv, registered by the families that know them:
+#: ``(accepts(env), convert(env, n_envs, seed))`` pairs, tried in order by :func:`as_task_vec_env`
+#: (``sb3_meta.envs.metaworld_ids`` adds MetaWorld's own ids).
+FOREIGN_TASK_ENVS: list[tuple[Callable[[Any], bool], Callable[[Any, int | None, int | None], TaskVecEnv]]] = []
+
+
+def gymnasium_vector_env_hint(env: Any) -> str:
+    """What to say when a gymnasium ``VectorEnv`` that is not MetaWorld's is passed where a VecEnv is expected."""
+    spec = getattr(env, "spec", None)
+    env_id = spec.id if isinstance(spec, EnvSpec) else "ENV_ID"
+    return (
+        f"{type(env).__name__} is a gymnasium VectorEnv (gym.make_vec), not an SB3 VecEnv: SB3 and sb3_meta take "
+        f"sb3_meta.vec_env.make_meta_vec_env({env_id!r}, n_envs=N) or DummyVecEnv([lambda: gym.make({env_id!r})] * N) "
+        f"instead (MetaWorld's own Meta-World/... ids are converted automatically)."
+    )
+
+
 def as_task_vec_env(env: Any, n_envs: int | None, seed: int | None) -> TaskVecEnv:
     """Turn what the user passed (a TaskVecEnv, an env id, a VecEnv of MetaEnvs or a MetaEnv) into a TaskVecEnv.
 
     An env of MetaWorld's own ids (``gym.make_vec("Meta-World/ML1-train", ...)``) becomes the benchmark's
-    TaskVecEnv (:func:`~sb3_meta.vec_env.metaworld_ids.metaworld_task_vec_env`). Anything else raises a
-    ``TypeError`` naming the MetaEnv protocol (for another gymnasium ``VectorEnv``: the line that converts it).
+    TaskVecEnv (:func:`~sb3_meta.envs.metaworld_ids.metaworld_task_vec_env`, one of :data:`FOREIGN_TASK_ENVS`).
+    Anything else raises a ``TypeError`` naming the MetaEnv protocol (for another gymnasium ``VectorEnv``: the line
+    that converts it).
     """
     if isinstance(env, TaskVecEnv):
         return env
@@ -165,9 +182,10 @@ def as_task_vec_env(env: Any, n_envs: int | None, seed: int | None) -> TaskVecEn
             )
     if isinstance(env, str):
         return make_meta_vec_env(env, n_envs=n_envs or 1, seed=seed)
-    if is_metaworld_env(env):  # MetaWorld's own ids, e.g. gym.make_vec("Meta-World/ML1-train", ...): as many sub-envs
-        vectorized = isinstance(env, (VecEnv, gym.vector.VectorEnv))
-        return metaworld_task_vec_env(env, n_envs=None if vectorized else n_envs, seed=seed)
+    for accepts, convert in FOREIGN_TASK_ENVS:  # e.g. MetaWorld's own ids (gym.make_vec("Meta-World/ML1-train", ...))
+        if accepts(env):
+            vectorized = isinstance(env, (VecEnv, gym.vector.VectorEnv))  # then as many sub-envs as it has
+            return convert(env, None if vectorized else n_envs, seed)
     if isinstance(env, gym.vector.VectorEnv):
         raise TypeError(gymnasium_vector_env_hint(env))
     if isinstance(env, VecEnv):

@@ -12,7 +12,7 @@ benchmark's train tasks, its test split the benchmark's test tasks (MT benchmark
 (close it, or keep using it for MetaWorld's own tools).
 
 Every sb3_meta algorithm and evaluator accepts these envs directly (through
-:func:`~sb3_meta.vec_env.as_task_vec_env`)::
+:func:`~sb3_meta.vec_env.as_task_vec_env`, where this module registers :func:`metaworld_task_vec_env`)::
 
     env = gym.make_vec("Meta-World/ML1-train", env_name="push-v3", meta_batch_size=20, vector_strategy="sync", seed=0)
     model = MetaTRPO("MlpPolicy", env, meta_batch_size=20, episodes_per_task=10)
@@ -36,9 +36,10 @@ from gymnasium.envs.registration import EnvSpec
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from sb3_meta.common.checks import check_count
+from sb3_meta.vec_env.make import FOREIGN_TASK_ENVS
 from sb3_meta.vec_env.task_vec_env import TaskVecEnv
 
-__all__ = ["METAWORLD_NAMESPACE", "gymnasium_vector_env_hint", "is_metaworld_env", "metaworld_task_vec_env"]
+__all__ = ["METAWORLD_NAMESPACE", "is_metaworld_env", "metaworld_task_vec_env"]
 
 #: The gymnasium namespace of MetaWorld's own env ids.
 METAWORLD_NAMESPACE = "Meta-World"
@@ -139,12 +140,4 @@ def metaworld_task_vec_env(env: Any, n_envs: int | None = None, seed: int | None
     return task_env
 
 
-def gymnasium_vector_env_hint(env: Any) -> str:
-    """What to say when a gymnasium ``VectorEnv`` that is not MetaWorld's is passed where a VecEnv is expected."""
-    spec = getattr(env, "spec", None)
-    env_id = spec.id if isinstance(spec, EnvSpec) else "ENV_ID"
-    return (
-        f"{type(env).__name__} is a gymnasium VectorEnv (gym.make_vec), not an SB3 VecEnv: SB3 and sb3_meta take "
-        f"sb3_meta.vec_env.make_meta_vec_env({env_id!r}, n_envs=N) or DummyVecEnv([lambda: gym.make({env_id!r})] * N) "
-        f"instead (MetaWorld's own {METAWORLD_NAMESPACE}/... ids are converted automatically)."
-    )
+FOREIGN_TASK_ENVS.append((is_metaworld_env, metaworld_task_vec_env))
