@@ -31,6 +31,7 @@ import numpy as np
 from gymnasium import spaces
 
 from sb3_meta.common.tasks import MetaEnvMixin
+from sb3_meta.envs.metaworld_fast import fast_env_class, fast_path_enabled
 
 # The task-distribution half; every name (private ones too) stays importable from this module as before.
 from sb3_meta.envs.metaworld_tasks import _SINGLE_CLASS_BENCHMARKS as _SINGLE_CLASS_BENCHMARKS
@@ -168,6 +169,9 @@ class MetaWorldEnv(MetaEnvMixin, gym.Env):
     :param width: rendered image width
     :param height: rendered image height
     :param reward_function_version: MetaWorld's reward version (``"v2"``, the default of the v3 envs, or ``"v1"``)
+    :param fast: step MetaWorld's envs through :mod:`sb3_meta.envs.metaworld_fast` (the same observations,
+        rewards and ``info`` as stock MetaWorld, in less time); ``None`` (default): on unless the environment
+        variable ``SB3_META_METAWORLD_FAST=0``; ``False``: MetaWorld's own classes
     """
 
     metadata = {"render_modes": ["human", "rgb_array", "depth_array"], "render_fps": 80}
@@ -190,6 +194,7 @@ class MetaWorldEnv(MetaEnvMixin, gym.Env):
         width: int = 480,
         height: int = 480,
         reward_function_version: str = "v2",
+        fast: bool | None = None,
     ) -> None:
         metaworld = import_metaworld()
         if isinstance(benchmark, str):
@@ -231,6 +236,8 @@ class MetaWorldEnv(MetaEnvMixin, gym.Env):
         self.max_episode_steps = int(max_episode_steps)
         self.terminate_on_success = bool(terminate_on_success)
         self.render_mode = render_mode
+        #: Whether the MuJoCo envs are sb3_meta's fast subclasses of MetaWorld's classes.
+        self.fast = fast_path_enabled(fast)
         self._env_kwargs: dict[str, Any] = dict(
             render_mode=render_mode,
             camera_name=camera_name,
@@ -260,7 +267,8 @@ class MetaWorldEnv(MetaEnvMixin, gym.Env):
         return None if isinstance(self._env, _NotReset) else self._env
 
     def _make_inner_env(self, env_name: str) -> Any:
-        env = self._env_classes[env_name](**self._env_kwargs)
+        env_cls = self._env_classes[env_name]
+        env = (fast_env_class(env_cls) if self.fast else env_cls)(**self._env_kwargs)
         if self._seed is not None:
             env.seed(self._seed)
         self._envs[env_name] = env

@@ -45,6 +45,7 @@ __all__ = [
     "fast_env_class",
     "fast_path_enabled",
     "matrix_to_quat",
+    "norm",
     "tolerance",
 ]
 
@@ -252,6 +253,34 @@ def _fast_reward_utils() -> types.ModuleType:
     return module
 
 
+def norm(x: Any, ord: Any = None, axis: Any = None, keepdims: bool = False) -> Any:
+    """``numpy.linalg.norm`` without its argument handling for a real array and the default 2-norm.
+
+    The same two operations as NumPy's own fast case, ``sqrt(x.dot(x))`` of the flattened array; any
+    other argument or input is NumPy's function.
+
+    :param x: the array
+    :param ord: the order of the norm (``None``: 2-norm of the flattened array)
+    :param axis: axes to reduce (``None``: all)
+    :param keepdims: keep the reduced axes
+    """
+    if ord is None and axis is None and not keepdims and type(x) is np.ndarray and x.dtype.kind == "f":
+        x = x.ravel(order="K")
+        return np.sqrt(x.dot(x))
+    return np.linalg.norm(x, ord=ord, axis=axis, keepdims=keepdims)
+
+
+def _fast_numpy() -> types.ModuleType:
+    """A copy of ``numpy``'s namespace whose ``linalg.norm`` is :func:`norm` (``numpy`` itself is untouched)."""
+    linalg = types.ModuleType(f"{__name__}.numpy.linalg", np.linalg.__doc__)
+    linalg.__dict__.update({k: v for k, v in vars(np.linalg).items() if k not in ("__name__", "__doc__")})
+    linalg.norm = norm  # type: ignore[attr-defined]
+    module = types.ModuleType(f"{__name__}.numpy", np.__doc__)
+    module.__dict__.update({k: v for k, v in vars(np).items() if k not in ("__name__", "__doc__")})
+    module.linalg = linalg  # type: ignore[attr-defined]
+    return module
+
+
 # --------------------------------------------------------------------------------------------------------------------
 # Base-env methods
 
@@ -271,7 +300,7 @@ def _touching_object(self: Any, object_geom_id: int) -> bool:
     data = self.data
     left, right = _ids(self, "_fast_pad_geom_ids", lambda: (data.geom("leftpad_geom").id, data.geom("rightpad_geom").id))
     if data.ncon == 0:
-        return 0 < 0
+        return False
     contact = data.contact
     geom1, geom2 = contact.geom1, contact.geom2
     with_object = (geom1 == object_geom_id) | (geom2 == object_geom_id)
@@ -280,7 +309,7 @@ def _touching_object(self: Any, object_geom_id: int) -> bool:
     # Python's sum over the matching contacts in contact order, as MetaWorld's
     left_force = sum(efc_force[a] for a in addresses[with_object & ((geom1 == left) | (geom2 == left))])
     right_force = sum(efc_force[a] for a in addresses[with_object & ((geom1 == right) | (geom2 == right))])
-    return 0 < left_force and 0 < right_force
+    return left_force > 0 and right_force > 0
 
 
 def _get_curr_obs_combined_no_goal(self: Any) -> np.ndarray:
@@ -290,7 +319,7 @@ def _get_curr_obs_combined_no_goal(self: Any) -> np.ndarray:
         self, "_fast_obs_body_ids", lambda: (data.body("hand").id, data.body("rightclaw").id, data.body("leftclaw").id)
     )
     xpos = data.xpos
-    gripper_distance_apart = np.linalg.norm(xpos[right_claw] - xpos[left_claw]) / 0.1
+    gripper_distance_apart = norm(xpos[right_claw] - xpos[left_claw]) / 0.1
     # np.clip(g, 0.0, 1.0) of a scalar, NaN kept
     if gripper_distance_apart < 0.0:
         gripper_distance_apart = 0.0
@@ -357,10 +386,10 @@ def _gripper_caging_reward(
     site_xpos = data.site_xpos
     tcp = (site_xpos[right_site] + site_xpos[left_site]) / 2.0  # tcp_center
     xz = [0, 2]
-    caging_xz_margin = np.linalg.norm(self.obj_init_pos[xz] - self.init_tcp[xz])
+    caging_xz_margin = norm(self.obj_init_pos[xz] - self.init_tcp[xz])
     caging_xz_margin -= xz_thresh
     caging_xz = tolerance(
-        np.linalg.norm(tcp[xz] - obj_pos[xz]),
+        norm(tcp[xz] - obj_pos[xz]),
         bounds=(0, xz_thresh),
         margin=caging_xz_margin,
         sigmoid="long_tail",
@@ -375,8 +404,8 @@ def _gripper_caging_reward(
     if high_density:
         caging_and_gripping = (caging_and_gripping + caging) / 2
     if medium_density:
-        tcp_to_obj = np.linalg.norm(obj_pos - tcp)
-        tcp_to_obj_init = np.linalg.norm(self.obj_init_pos - self.init_tcp)
+        tcp_to_obj = norm(obj_pos - tcp)
+        tcp_to_obj_init = norm(self.obj_init_pos - self.init_tcp)
         reach_margin = abs(tcp_to_obj_init - object_reach_radius)
         reach = tolerance(
             tcp_to_obj,
@@ -389,7 +418,7 @@ def _gripper_caging_reward(
     return caging_and_gripping
 
 
-def _stock_base() -> type:
+def _stock_base() -> Any:
     from metaworld.sawyer_xyz_env import SawyerXYZEnv
 
     return SawyerXYZEnv
@@ -418,7 +447,12 @@ def _fast_globals(module_globals: dict[str, Any]) -> dict[str, Any]:
 
         stock_reward_utils = _stock_reward_utils()
         fast_reward_utils = _fast_reward_utils()
-        replaced = {id(Rotation): FAST_ROTATION, id(stock_reward_utils): fast_reward_utils, id(stock_reward_utils.tolerance): tolerance}
+        replaced = {
+            id(Rotation): FAST_ROTATION,
+            id(stock_reward_utils): fast_reward_utils,
+            id(stock_reward_utils.tolerance): tolerance,
+            id(np): _fast_numpy(),
+        }
         _FAST_GLOBALS[name] = {k: replaced.get(id(v), v) for k, v in module_globals.items()}
     return _FAST_GLOBALS[name]
 
@@ -494,7 +528,9 @@ def fast_env_class(env_cls: type) -> type:
     fast_cls.__qualname__ = name
     module = sys.modules[__name__]
     if vars(module).get(name, fast_cls) is not fast_cls:
-        raise RuntimeError(f"Two MetaWorld env classes are named {env_cls.__name__!r}; cannot name both fast classes {name!r}.")
+        raise RuntimeError(
+            f"Two MetaWorld env classes are named {env_cls.__name__!r}; cannot name both fast classes {name!r}."
+        )
     setattr(module, name, fast_cls)  # found by pickle
     _FAST_CLASSES[env_cls] = fast_cls
     return fast_cls
