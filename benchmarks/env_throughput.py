@@ -32,6 +32,18 @@ Run from the repository root::
     python benchmarks/env_throughput.py --markdown      # all families, a markdown table for docs/results.md
     python benchmarks/env_throughput.py --families HalfCheetahDir ML1-push-v3 --steps 2000
     python benchmarks/env_throughput.py --ml10         # adds ML10 (building it takes ~9 s)
+
+``--metaworld-fast`` measures something else: MetaWorld's step, stock (``metaworld.ALL_V3_ENVIRONMENTS[name]``)
+against sb3_meta's fast path (:func:`sb3_meta.envs.metaworld_fast.fast_env_class`), per task class (all 50 by
+default) and on the ML10 mix (``ML10(fast=False)`` vs ``ML10(fast=True)``, one train task of each of its 10
+classes in turn, an episode each). Stock and fast envs of a class get the same task and the same uniform random
+actions, reset every ``--episode-steps`` (MetaWorld's 500), resets timed with the steps. They are timed in
+turns (stock, fast, fast, stock, ... so that drift on a shared machine hits both alike), and the median of the
+repeats is kept. The run is written to ``benchmarks/results/env_throughput/metaworld_fast_<date>.json``;
+``--metaworld-fast-docs RUN_FILE`` writes its section of docs/results.md from such a file::
+
+    python benchmarks/env_throughput.py --metaworld-fast --clock cpu --markdown
+    python benchmarks/env_throughput.py --metaworld-fast-docs benchmarks/results/env_throughput/metaworld_fast_<date>.json
 """
 
 from __future__ import annotations
@@ -40,7 +52,9 @@ import argparse
 import contextlib
 import gc
 import io
+import json
 import os
+import pathlib
 import platform
 import sys
 import time
@@ -102,10 +116,17 @@ def _make_raw_navigation(task: Any = None) -> Any:
 
 
 def _make_raw_metaworld(task: Any) -> Any:
-    """The raw MetaWorld env of ``task``'s class, given ``task`` (an sb3_meta ``MetaWorldTask``) with ``set_task``."""
+    """The raw MetaWorld env of ``task``'s class, given ``task`` (an sb3_meta ``MetaWorldTask``) with ``set_task``.
+
+    The class is the one the meta env steps: sb3_meta's fast subclass unless ``SB3_META_METAWORLD_FAST=0``
+    (the wrapper's overhead is measured on the same physics and reward code).
+    """
     import metaworld
 
-    env = metaworld.ALL_V3_ENVIRONMENTS[task.env_name]()
+    from sb3_meta.envs.metaworld_fast import fast_env_class, fast_path_enabled
+
+    env_cls = metaworld.ALL_V3_ENVIRONMENTS[task.env_name]
+    env = (fast_env_class(env_cls) if fast_path_enabled() else env_cls)()
     env.set_task(task.to_metaworld())
     return env
 
@@ -517,6 +538,273 @@ def _load() -> str:
 
 
 # ----------------------------------------------------------------------------------------------------------------------
+# MetaWorld: stock step vs sb3_meta's fast path
+
+ROOT = pathlib.Path(__file__).resolve().parent
+METAWORLD_FAST_RESULTS = ROOT / "results" / "env_throughput"
+RESULTS_MD = ROOT.parent / "docs" / "results.md"
+METAWORLD_FAST_SECTION = "metaworld-fast-path"
+METAWORLD_FAST_TARGET = 2.0  # speed-up on push-v3 and on the ML10 mix
+ML10_MIX = "ML10 mix"
+
+
+def _metaworld_task(task_name: str, seed: int) -> Any:
+    """One goal of ``task_name``, drawn as MetaWorld's benchmarks draw theirs (a reset with a free random vector)."""
+    import pickle
+
+    import metaworld
+
+    env_cls = metaworld.ALL_V3_ENVIRONMENTS[task_name]
+    env = env_cls()
+    env._freeze_rand_vec = False
+    env._set_task_called = True
+    state = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        env.reset()
+        data = {"env_cls": env_cls, "rand_vec": env._last_rand_vec, "partially_observable": True}
+    finally:
+        np.random.set_state(state)
+        env.close()
+    return metaworld.Task(env_name=task_name, data=pickle.dumps(data))
+
+
+class MetaWorldLoop:
+    """Steps a MetaWorld env (stock or fast class, its task set) through fixed actions, resetting every ``episode_steps``."""
+
+    def __init__(self, env: Any, actions: np.ndarray, episode_steps: int) -> None:
+        self.env = env
+        self.actions = actions
+        self.episode_steps = episode_steps
+
+    def time(self) -> tuple[float, float]:
+        """Wall-clock and CPU seconds for ``len(actions)`` steps (and the resets among them)."""
+        env, episode_steps = self.env, self.episode_steps
+        gc.collect()
+        start, cpu_start = time.perf_counter(), time.process_time()
+        env.reset()
+        for t, action in enumerate(self.actions, 1):
+            env.step(action)
+            if t % episode_steps == 0:
+                env.reset()
+        return time.perf_counter() - start, time.process_time() - cpu_start
+
+    def close(self) -> None:
+        self.env.close()
+
+
+class ML10MixLoop(MetaWorldLoop):
+    """Steps an ML10 ``MetaWorldEnv`` over one train task of each class in turn, ``episode_steps`` steps per task."""
+
+    def __init__(self, env: Any, tasks: Sequence[Any], actions: np.ndarray, episode_steps: int) -> None:
+        super().__init__(env, actions, episode_steps)
+        self.tasks = list(tasks)
+
+    def time(self) -> tuple[float, float]:
+        env, episode_steps, tasks = self.env, self.episode_steps, self.tasks
+        gc.collect()
+        start, cpu_start = time.perf_counter(), time.process_time()
+        for t, action in enumerate(self.actions):
+            if t % episode_steps == 0:
+                env.set_task(tasks[(t // episode_steps) % len(tasks)])
+                env.reset()
+            env.step(action)
+        return time.perf_counter() - start, time.process_time() - cpu_start
+
+
+def _time_pair(stock: MetaWorldLoop, fast: MetaWorldLoop, steps: int, repeats: int) -> dict[str, dict[str, list[float]]]:
+    """Steps/s of each repeat, wall and CPU, timed in turns: stock, fast, fast, stock, stock, fast, ..."""
+    rates: dict[str, dict[str, list[float]]] = {name: {"wall": [], "cpu": []} for name in ("stock", "fast")}
+    for loop in (stock, fast):  # warm-up: first-call costs (fast classes, caches) left out
+        loop.env.reset()
+        for action in loop.actions[:20]:
+            loop.env.step(action)
+    for repeat in range(repeats):
+        order = (("stock", stock), ("fast", fast)) if repeat % 2 == 0 else (("fast", fast), ("stock", stock))
+        for name, loop in order:
+            wall, cpu = loop.time()
+            rates[name]["wall"].append(steps / wall)
+            rates[name]["cpu"].append(steps / max(cpu, 1e-9))
+    return rates
+
+
+def bench_metaworld_fast(
+    classes: Sequence[str], steps: int, repeats: int, episode_steps: int, seed: int, ml10_mix: bool = True
+) -> list[dict[str, Any]]:
+    """Stock vs fast steps/s per task class (and on the ML10 mix); one record per row, with every repeat's rate."""
+    import metaworld
+
+    from sb3_meta.envs.metaworld import ML10
+    from sb3_meta.envs.metaworld_fast import fast_env_class
+
+    actions = _actions(metaworld.ALL_V3_ENVIRONMENTS["reach-v3"]().action_space, steps, seed)
+    records = []
+    for name in classes:
+        t0 = time.perf_counter()
+        task = _metaworld_task(name, seed)
+        env_cls = metaworld.ALL_V3_ENVIRONMENTS[name]
+        loops = []
+        for cls in (env_cls, fast_env_class(env_cls)):
+            env = cls()
+            env.set_task(task)
+            env.seed(seed)
+            loops.append(MetaWorldLoop(env, actions, episode_steps))
+        try:
+            rates = _time_pair(loops[0], loops[1], steps, repeats)
+        finally:
+            for loop in loops:
+                loop.close()
+        records.append({"name": name, **rates, "load": os.getloadavg()[0]})
+        print(f"  {name}: done in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
+    if ml10_mix:
+        t0 = time.perf_counter()
+        mix_loops = []
+        for fast in (False, True):
+            env = ML10(seed=seed, fast=fast)
+            train = env.task_distribution.split("train")
+            first = {}
+            for task in train:
+                first.setdefault(task.env_name, task)
+            env.reset(seed=seed)
+            mix_loops.append(ML10MixLoop(env, list(first.values()), actions, episode_steps))
+        try:
+            rates = _time_pair(mix_loops[0], mix_loops[1], steps, repeats)
+        finally:
+            for loop in mix_loops:
+                loop.close()
+        records.append({"name": ML10_MIX, **rates, "load": os.getloadavg()[0]})
+        print(f"  {ML10_MIX}: done in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
+    return records
+
+
+def _median(values: Sequence[float]) -> float:
+    return float(np.median(values))
+
+
+def metaworld_fast_rows(run: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
+    """Table of a ``--metaworld-fast`` run: median steps/s by the run's clock, speed-ups by both clocks."""
+    clock = run["clock"]
+    other = "wall" if clock == "cpu" else "cpu"
+    header = [
+        "task class",
+        f"stock steps/s ({clock})",
+        f"fast steps/s ({clock})",
+        f"speed-up ({clock})",
+        f"speed-up ({other})",
+    ]
+    rows = [
+        [
+            r["name"],
+            _rate(_median(r["stock"][clock])),
+            _rate(_median(r["fast"][clock])),
+            f"{_median(r['fast'][clock]) / _median(r['stock'][clock]):.2f}x",
+            f"{_median(r['fast'][other]) / _median(r['stock'][other]):.2f}x",
+        ]
+        for r in run["records"]
+    ]
+    return header, rows
+
+
+def metaworld_fast_targets(run: dict[str, Any]) -> list[str]:
+    """The goal lines: >= 2x on push-v3 and on the ML10 mix (by the run's clock), and the range over classes."""
+    clock = run["clock"]
+    speedups = {r["name"]: _median(r["fast"][clock]) / _median(r["stock"][clock]) for r in run["records"]}
+    lines = []
+    for name in ("push-v3", ML10_MIX):
+        if name in speedups:
+            status = "met" if speedups[name] >= METAWORLD_FAST_TARGET else "NOT met"
+            lines.append(f"speed-up >= {METAWORLD_FAST_TARGET:.0f}x on {name}: {status} ({speedups[name]:.2f}x)")
+    classes = {name: v for name, v in speedups.items() if name != ML10_MIX}
+    if classes:
+        low, high = min(classes, key=classes.__getitem__), max(classes, key=classes.__getitem__)
+        lines.append(
+            f"{len(classes)} task classes: median speed-up {np.median(list(classes.values())):.2f}x, "
+            f"lowest {low} {classes[low]:.2f}x, highest {high} {classes[high]:.2f}x"
+        )
+    return lines
+
+
+def metaworld_fast_section(run: dict[str, Any], run_file: str) -> list[str]:
+    """The docs/results.md section of a ``--metaworld-fast`` run, from its run file."""
+    clock = run["clock"]
+    lines = [
+        "### MetaWorld's step: stock vs sb3_meta's fast path",
+        "",
+        f"`{run['command']}` on {run['date']} ({run['machine']}; {run['versions']}); run file `{run_file}`.",
+        "",
+        f"Steps/s of one env of each task class, stock MetaWorld (`metaworld.ALL_V3_ENVIRONMENTS[name]`) against "
+        f"`sb3_meta.envs.metaworld_fast.fast_env_class(...)`, which `MetaWorldEnv` steps by default (`fast=False` or "
+        f"`SB3_META_METAWORLD_FAST=0` for stock). Both give the same observations, rewards and `info` bit for bit "
+        f"(`tests/test_metaworld_fast.py`, all 50 classes). {run['steps']} uniform random actions per measurement, "
+        f"a reset every {run['episode_steps']} steps; stock and fast timed in turns, median of {run['repeats']} repeats, "
+        f"by {'CPU time of the process' if clock == 'cpu' else 'wall-clock time'} (the other clock's speed-up beside it). "
+        f"ML10 mix: `ML10(fast=False)` vs `ML10(fast=True)`, one train task of each of its 10 classes in turn, "
+        f"an episode each. Load average (1/5/15 min) at start {run['load_start']}, at end {run['load_end']}.",
+        "",
+        format_table(*metaworld_fast_rows(run), markdown=True),
+        "",
+    ]
+    lines += [f"- {line}" for line in metaworld_fast_targets(run)]
+    return lines
+
+
+def write_metaworld_fast_docs(run_file: pathlib.Path, results_md: pathlib.Path = RESULTS_MD) -> str:
+    """Write the section of ``results_md`` between the ``metaworld-fast-path`` markers from ``run_file``; return it."""
+    import re
+
+    from sb3_meta.common.io import atomic_write_text
+
+    run = json.loads(run_file.read_text())
+    try:
+        shown = run_file.resolve().relative_to(ROOT.parent).as_posix()
+    except ValueError:
+        shown = run_file.name
+    section = "\n".join(metaworld_fast_section(run, shown)).rstrip()
+    begin, end = f"<!-- {METAWORLD_FAST_SECTION}:begin -->", f"<!-- {METAWORLD_FAST_SECTION}:end -->"
+    block = f"{begin}\n{section}\n{end}"
+    text = results_md.read_text()
+    if begin in text and end in text:
+        text = re.sub(re.escape(begin) + ".*?" + re.escape(end), lambda _: block, text, flags=re.S)
+    else:
+        raise ValueError(f"{results_md} has no {begin} ... {end} markers to write between.")
+    atomic_write_text(results_md, text)
+    return section
+
+
+def run_metaworld_fast(args: argparse.Namespace, command: str) -> int:
+    """The ``--metaworld-fast`` mode: measure, write the run file, print the table."""
+    load_start = _load()
+    records = bench_metaworld_fast(
+        args.metaworld_classes, args.steps, args.repeats, args.episode_steps, args.seed, ml10_mix=not args.no_ml10_mix
+    )
+    run = {
+        "command": command,
+        "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
+        "machine": f"{platform.machine()}, {os.cpu_count()} CPUs",
+        "versions": _versions(),
+        "steps": args.steps,
+        "repeats": args.repeats,
+        "episode_steps": args.episode_steps,
+        "seed": args.seed,
+        "clock": args.clock,
+        "load_start": load_start,
+        "load_end": _load(),
+        "records": records,
+    }
+    METAWORLD_FAST_RESULTS.mkdir(parents=True, exist_ok=True)
+    run_file = METAWORLD_FAST_RESULTS / f"metaworld_fast_{time.strftime('%Y-%m-%d-%H%M')}.json"
+    from sb3_meta.common.io import atomic_write_text
+
+    atomic_write_text(run_file, json.dumps(run, indent=1) + "\n")
+    print(format_table(*metaworld_fast_rows(run), markdown=args.markdown))
+    print()
+    for line in metaworld_fast_targets(run):
+        print(("- " if args.markdown else "") + line)
+    print(f"\nrun file: {run_file}")
+    return 0
+
+
+# ----------------------------------------------------------------------------------------------------------------------
 # CLI
 
 
@@ -531,9 +819,36 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         help=f"families to run (default: all but ML10); any of {', '.join(names)}",
     )
     parser.add_argument("--ml10", action="store_true", help="add ML10 to the families (building it takes ~9 s)")
-    parser.add_argument("--steps", type=int, default=3000, help="env-steps per measurement and repeat (default 3000)")
+    parser.add_argument(
+        "--steps", type=int, default=None, help="env-steps per measurement and repeat (default 3000; --metaworld-fast: 1000)"
+    )
     parser.add_argument("--n-envs", type=int, default=8, help="sub-envs of the VecEnv comparison (default 8)")
-    parser.add_argument("--repeats", type=int, default=3, help="repeats per measurement, best kept (default 3)")
+    parser.add_argument(
+        "--repeats", type=int, default=None, help="repeats per measurement, best kept (default 3; --metaworld-fast: 5, median)"
+    )
+    parser.add_argument(
+        "--metaworld-fast",
+        action="store_true",
+        help="stock MetaWorld vs sb3_meta's fast path, per task class and on the ML10 mix; writes a run file",
+    )
+    parser.add_argument(
+        "--metaworld-classes",
+        nargs="+",
+        default=None,
+        metavar="NAME",
+        help="task classes of --metaworld-fast (default: all 50)",
+    )
+    parser.add_argument("--no-ml10-mix", action="store_true", help="--metaworld-fast without the ML10 mix")
+    parser.add_argument(
+        "--episode-steps", type=int, default=500, help="--metaworld-fast: steps between resets (default 500, MetaWorld's)"
+    )
+    parser.add_argument(
+        "--metaworld-fast-docs",
+        type=pathlib.Path,
+        default=None,
+        metavar="RUN_FILE",
+        help="write docs/results.md's MetaWorld fast-path section from a --metaworld-fast run file, and stop",
+    )
     parser.add_argument(
         "--nav-n-envs",
         type=int,
@@ -560,6 +875,22 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     if unknown:
         parser.error(f"unknown families {unknown}: accepted names are {', '.join(names)}")
     args.families = [lookup[name.lower()] for name in selected]
+    if args.steps is None:
+        args.steps = 1000 if args.metaworld_fast else 3000
+    if args.repeats is None:
+        args.repeats = 5 if args.metaworld_fast else 3
+    if args.metaworld_fast:
+        import metaworld
+
+        known = list(metaworld.ALL_V3_ENVIRONMENTS)
+        args.metaworld_classes = known if args.metaworld_classes is None else args.metaworld_classes
+        unknown = [name for name in args.metaworld_classes if name not in known]
+        if unknown:
+            parser.error(f"unknown MetaWorld task classes {unknown}: accepted names are {', '.join(known)}")
+    elif args.metaworld_classes is not None:
+        parser.error("--metaworld-classes only applies with --metaworld-fast")
+    if args.episode_steps < 1:
+        parser.error("--episode-steps must be at least 1")
     if args.ml10 and "ML10" not in args.families:
         args.families.append("ML10")
     for name in ("steps", "n_envs", "repeats", "nav_steps"):
@@ -580,6 +911,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     warnings.filterwarnings("ignore")
     out = sys.stdout
     command = "python benchmarks/env_throughput.py " + " ".join(sys.argv[1:] if argv is None else argv)
+    if args.metaworld_fast_docs is not None:
+        print(write_metaworld_fast_docs(args.metaworld_fast_docs), file=out)
+        return 0
     print(f"command: {command.strip()}", file=out)
     print(f"date: {time.strftime('%Y-%m-%d %H:%M:%S %Z')}", file=out)
     print(f"machine: {platform.machine()}, {os.cpu_count()} CPUs; {_versions()}", file=out)
@@ -592,6 +926,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     out.flush()
 
+    if args.metaworld_fast:
+        return run_metaworld_fast(args, command.strip())
     start = time.perf_counter()
     families = _families()
     results = []

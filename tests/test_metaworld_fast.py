@@ -266,11 +266,12 @@ def _tasks(task_name: str, n: int, seed: int) -> list[Any]:
     return tasks
 
 
-def _assert_same_trajectories(task_name: str, steps: int, episodes: int = 2) -> dict[str, int]:
+def _assert_same_trajectories(task_name: str, steps: int, scripted_steps: int, episodes: int = 2) -> dict[str, int]:
     """Step stock and fast envs side by side over random, scripted and noisy scripted trajectories.
 
-    Each mode runs on its own task (goal) of ``task_name``, with a reset between episodes. Returns how
-    many steps had ``info["success"]`` and a ``grasp_success``, to show where the trajectories got.
+    Each mode runs on its own task (goal) of ``task_name``: ``episodes`` episodes of ``steps`` random or
+    noisy scripted actions (a reset between them), one of ``scripted_steps`` of MetaWorld's scripted policy.
+    Returns how many steps had ``info["success"]`` and a ``grasp_success``, to show where the trajectories got.
     """
     stock_cls = metaworld.ALL_V3_ENVIRONMENTS[task_name]
     policy = ENV_POLICY_MAP[task_name]()
@@ -282,12 +283,12 @@ def _assert_same_trajectories(task_name: str, steps: int, episodes: int = 2) -> 
                 env.set_task(task)
                 env.seed(task_index)
             rng = np.random.default_rng(task_index)
-            for episode in range(episodes):
+            for episode in range(1 if mode == "scripted" else episodes):
                 resets = [env.reset() for env in envs]
                 assert _same(resets[0][0], resets[1][0]), (task_name, mode, episode, "reset")
                 assert resets[0][1].keys() == resets[1][1].keys()
                 obs = resets[0][0]
-                for t in range(steps):
+                for t in range(scripted_steps if mode == "scripted" else steps):
                     if mode == "random" or (mode == "noisy" and t % 3 == 0):
                         action = rng.uniform(-1, 1, 4).astype(np.float32)
                     else:
@@ -312,13 +313,13 @@ def _assert_same_trajectories(task_name: str, steps: int, episodes: int = 2) -> 
 
 @pytest.mark.parametrize("task_name", DEFAULT_CLASSES)
 def test_same_steps_as_stock_metaworld(task_name: str) -> None:
-    _assert_same_trajectories(task_name, steps=40)
+    _assert_same_trajectories(task_name, steps=30, scripted_steps=60)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("task_name", ALL_CLASSES)
 def test_same_steps_as_stock_metaworld_all_classes(task_name: str) -> None:
-    counts = _assert_same_trajectories(task_name, steps=150)
+    counts = _assert_same_trajectories(task_name, steps=100, scripted_steps=400)
     print(task_name, counts)
 
 
