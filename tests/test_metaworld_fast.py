@@ -6,8 +6,10 @@ Equality here is exact: observations bit for bit (``np.array_equal``), rewards a
 
 from __future__ import annotations
 
+import json
 import math
 import pickle
+import sys
 from typing import Any
 
 import numpy as np
@@ -98,6 +100,11 @@ def test_matrix_to_quat_hands_other_matrices_to_scipy() -> None:
     )
     assert np.array_equal(FAST_ROTATION.from_matrix(matrix).as_matrix(), Rotation.from_matrix(matrix).as_matrix())
     assert FAST_ROTATION.from_quat is Rotation.from_quat
+    # the rotation holds its own copy of the matrix, as SciPy's does (MuJoCo's xmat changes at the next step)
+    view = matrix.copy()
+    rotation, expected = FAST_ROTATION.from_matrix(view), Rotation.from_matrix(view)
+    view[:] = np.eye(3)
+    assert np.array_equal(rotation.as_quat(), expected.as_quat())
 
 
 def _same(a: Any, b: Any) -> bool:
@@ -345,3 +352,72 @@ def test_same_episode_to_truncation() -> None:
     finally:
         for env in envs:
             env.close()
+
+
+# ---- the benchmark's docs section
+
+
+def _env_throughput() -> Any:
+    import importlib.util
+    import pathlib
+
+    path = pathlib.Path(__file__).resolve().parents[1] / "benchmarks" / "env_throughput.py"
+    spec = importlib.util.spec_from_file_location("benchmarks_env_throughput", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # its dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_docs_section_is_written_from_the_run_file(tmp_path: Any) -> None:
+    bench = _env_throughput()
+    run = {
+        "command": "python benchmarks/env_throughput.py --metaworld-fast",
+        "date": "2026-12-19 22:00:00 UTC",
+        "machine": "x86_64, 2 CPUs",
+        "versions": "numpy 2.4.6",
+        "steps": 1000,
+        "repeats": 3,
+        "episode_steps": 500,
+        "seed": 0,
+        "clock": "cpu",
+        "load_start": "1.00/1.00/1.00",
+        "load_end": "2.00/2.00/2.00",
+        "records": [
+            {"name": "push-v3", "stock": {"cpu": [900, 1000, 1100], "wall": [800]}, "fast": {"cpu": [3000], "wall": [1200]}},
+            {"name": bench.ML10_MIX, "stock": {"cpu": [1000], "wall": [1000]}, "fast": {"cpu": [1900], "wall": [2500]}},
+        ],
+    }
+    run_file = tmp_path / "metaworld_fast_test.json"
+    run_file.write_text(json.dumps(run))
+    results_md = tmp_path / "results.md"
+    results_md.write_text("before\n<!-- metaworld-fast-path:begin -->\nold\n<!-- metaworld-fast-path:end -->\nafter\n")
+    section = bench.write_metaworld_fast_docs(run_file, results_md)
+    text = results_md.read_text()
+    assert text.startswith("before\n<!-- metaworld-fast-path:begin -->\n") and text.endswith(
+        "<!-- metaworld-fast-path:end -->\nafter\n"
+    )
+    assert "old" not in text and section in text
+    assert "| push-v3 | 1,000 | 3,000 | 3.00x | 1.50x |" in section  # medians, speed-up by both clocks
+    assert "speed-up >= 2x on push-v3: met (3.00x)" in section
+    assert f"speed-up >= 2x on {bench.ML10_MIX}: NOT met (1.90x)" in section
+    results_md.write_text("no markers\n")
+    with pytest.raises(ValueError, match="no <!-- metaworld-fast-path:begin -->"):
+        bench.write_metaworld_fast_docs(run_file, results_md)
+
+
+def test_docs_section_matches_the_newest_run_file() -> None:
+    bench = _env_throughput()
+    run_files = sorted(bench.METAWORLD_FAST_RESULTS.glob("metaworld_fast_*.json"))
+    assert run_files, "no --metaworld-fast run file under benchmarks/results/env_throughput/"
+    run_file = run_files[-1]
+    expected = "\n".join(
+        bench.metaworld_fast_section(json.loads(run_file.read_text()), run_file.relative_to(bench.ROOT.parent).as_posix())
+    )
+    text = bench.RESULTS_MD.read_text()
+    begin, end = "<!-- metaworld-fast-path:begin -->\n", "\n<!-- metaworld-fast-path:end -->"
+    assert begin in text and end in text
+    assert text[text.index(begin) + len(begin) : text.index(end)] == expected.rstrip(), (
+        f"run `python benchmarks/env_throughput.py --metaworld-fast-docs {run_file.relative_to(bench.ROOT.parent)}`"
+    )

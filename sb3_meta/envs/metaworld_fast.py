@@ -138,11 +138,11 @@ def _scipy_quat(matrix: Any) -> np.ndarray:
 
 
 class _MatrixRotation:
-    """What ``FAST_ROTATION.from_matrix`` returns: a rotation that knows its matrix, turned to a quaternion on demand."""
+    """What ``FAST_ROTATION.from_matrix`` returns: the rotation of a copied matrix, turned to a quaternion on demand."""
 
     __slots__ = ("_matrix",)
 
-    def __init__(self, matrix: Any) -> None:
+    def __init__(self, matrix: np.ndarray) -> None:
         self._matrix = matrix
 
     def as_quat(self, *args: Any, **kwargs: Any) -> np.ndarray:
@@ -174,7 +174,8 @@ class _FastRotation:
             from scipy.spatial.transform import Rotation
 
             return Rotation.from_matrix(matrix, *args, **kwargs)
-        return _MatrixRotation(matrix)
+        # a copy, as SciPy's Rotation holds its own (MuJoCo's xmat is a view that the next step overwrites)
+        return _MatrixRotation(np.array(matrix, dtype=np.float64))
 
     def __getattr__(self, name: str) -> Any:
         from scipy.spatial.transform import Rotation
@@ -225,7 +226,13 @@ def tolerance(
         scale = _LONG_TAIL_SCALES.get(value_at_margin)
         if scale is None and 0 < value_at_margin < 1:
             scale = _LONG_TAIL_SCALES[value_at_margin] = float(np.sqrt(1 / value_at_margin - 1))
-        if scale is not None and not lower > upper and not margin < 0:
+        if (
+            scale is not None
+            and isinstance(lower, (float, int))
+            and isinstance(upper, (float, int))
+            and not lower > upper
+            and not margin < 0
+        ):
             if lower <= x and x <= upper:
                 return 1.0
             if margin == 0:
