@@ -917,17 +917,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"command: {command.strip()}", file=out)
     print(f"date: {time.strftime('%Y-%m-%d %H:%M:%S %Z')}", file=out)
     print(f"machine: {platform.machine()}, {os.cpu_count()} CPUs; {_versions()}", file=out)
+    clock = f"clock: {args.clock} ({'time.process_time, this process only' if args.clock == 'cpu' else 'time.perf_counter'})"
+    if args.metaworld_fast:
+        print(
+            f"steps: {args.steps} env-steps per measurement, a reset every {args.episode_steps}, median of {args.repeats} "
+            f"repeats, {clock}; load average (1/5/15 min) at start: {_load()}",
+            file=out,
+        )
+        out.flush()
+        return run_metaworld_fast(args, command.strip())
     print(
         f"steps: {args.steps} env-steps per measurement (VecEnv: {args.steps // args.n_envs} steps x {args.n_envs} envs), "
-        f"best of {args.repeats} repeats, clock: {args.clock} "
-        f"({'time.process_time, this process only' if args.clock == 'cpu' else 'time.perf_counter'}); "
-        f"load average (1/5/15 min) at start: {_load()}",
+        f"best of {args.repeats} repeats, {clock}; load average (1/5/15 min) at start: {_load()}",
         file=out,
     )
     out.flush()
 
-    if args.metaworld_fast:
-        return run_metaworld_fast(args, command.strip())
     start = time.perf_counter()
     families = _families()
     results = []

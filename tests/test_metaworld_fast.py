@@ -41,7 +41,7 @@ pytestmark = [
 ]
 
 ALL_CLASSES = tuple(metaworld.ALL_V3_ENVIRONMENTS)
-#: The default suite's classes: the issue's three, and one of each kind of code the fast path touches
+#: The default suite's classes: push, reach and pick-place, and one of each kind of code the fast path touches
 #: (SciPy quaternions, body quaternions, two objects, own caging reward, no main object, gaussian sigmoid).
 DEFAULT_CLASSES = (
     "push-v3",
@@ -253,8 +253,11 @@ def test_fast_class_made_on_unpickling_by_name() -> None:
 # ---- step for step
 
 
-def _tasks(task_name: str, n: int, seed: int) -> list[Any]:
-    """``n`` goals of ``task_name`` drawn as MetaWorld's benchmarks draw them (one reset each, not ML1's hundred)."""
+def _tasks(task_name: str, n: int, seed: int, partially_observable: bool = True) -> list[Any]:
+    """``n`` goals of ``task_name`` drawn as MetaWorld's benchmarks draw them (one reset each, not ML1's hundred).
+
+    ``partially_observable=False`` puts the goal in the observation (MT benchmarks), where the scripted policies read it.
+    """
     env_cls = metaworld.ALL_V3_ENVIRONMENTS[task_name]
     env = env_cls()
     env._freeze_rand_vec = False
@@ -265,7 +268,7 @@ def _tasks(task_name: str, n: int, seed: int) -> list[Any]:
         tasks = []
         for _ in range(n):
             env.reset()
-            data = {"env_cls": env_cls, "rand_vec": env._last_rand_vec, "partially_observable": True}
+            data = {"env_cls": env_cls, "rand_vec": env._last_rand_vec, "partially_observable": partially_observable}
             tasks.append(metaworld.Task(env_name=task_name, data=pickle.dumps(data)))
     finally:
         np.random.set_state(state)
@@ -278,6 +281,8 @@ def _assert_same_trajectories(task_name: str, steps: int, scripted_steps: int, e
 
     Each mode runs on its own task (goal) of ``task_name``: ``episodes`` episodes of ``steps`` random or
     noisy scripted actions (a reset between them), one of ``scripted_steps`` of MetaWorld's scripted policy.
+    The random mode hides the goal (ML benchmarks), the scripted ones observe it (MT benchmarks: the
+    scripted policies steer to the goal in the observation).
     Returns how many steps had ``info["success"]`` and a ``grasp_success``, to show where the trajectories got.
     """
     stock_cls = metaworld.ALL_V3_ENVIRONMENTS[task_name]
@@ -285,7 +290,8 @@ def _assert_same_trajectories(task_name: str, steps: int, scripted_steps: int, e
     counts = {"success": 0, "grasp_success": 0}
     envs = [stock_cls(), fast_env_class(stock_cls)()]
     try:
-        for task_index, (mode, task) in enumerate(zip(("random", "scripted", "noisy"), _tasks(task_name, 3, seed=1))):
+        tasks = _tasks(task_name, 1, seed=1) + _tasks(task_name, 2, seed=2, partially_observable=False)
+        for task_index, (mode, task) in enumerate(zip(("random", "scripted", "noisy"), tasks)):
             for env in envs:
                 env.set_task(task)
                 env.seed(task_index)
@@ -320,13 +326,13 @@ def _assert_same_trajectories(task_name: str, steps: int, scripted_steps: int, e
 
 @pytest.mark.parametrize("task_name", DEFAULT_CLASSES)
 def test_same_steps_as_stock_metaworld(task_name: str) -> None:
-    _assert_same_trajectories(task_name, steps=30, scripted_steps=60)
+    _assert_same_trajectories(task_name, steps=30, scripted_steps=150)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("task_name", ALL_CLASSES)
 def test_same_steps_as_stock_metaworld_all_classes(task_name: str) -> None:
-    counts = _assert_same_trajectories(task_name, steps=100, scripted_steps=400)
+    counts = _assert_same_trajectories(task_name, steps=100, scripted_steps=500)  # to truncation
     print(task_name, counts)
 
 
