@@ -745,6 +745,12 @@ def metaworld_fast_section(run: dict[str, Any], run_file: str) -> list[str]:
         "",
     ]
     lines += [f"- {line}" for line in metaworld_fast_targets(run)]
+    lines += [
+        "",
+        "The gain is largest where the stock step converts a rotation matrix with SciPy and checks the gripper's "
+        "contacts (the push, pick-place, shelf, coffee and stick classes); classes that read a body quaternion and "
+        "check no contacts gain least: what remains of their step is MuJoCo and MetaWorld's base step.",
+    ]
     return lines
 
 
