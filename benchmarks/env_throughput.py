@@ -35,11 +35,11 @@ Run from the repository root::
 
 ``--metaworld-fast`` measures something else: MetaWorld's step, stock (``metaworld.ALL_V3_ENVIRONMENTS[name]``)
 against sb3_meta's fast path (:func:`sb3_meta.envs.metaworld_fast.fast_env_class`), per task class (all 50 by
-default) and on the ML10 mix (``ML10(fast=False)`` vs ``ML10(fast=True)``, one train task of each of its 10
-classes in turn, an episode each). Stock and fast envs of a class get the same task and the same uniform random
-actions, reset every ``--episode-steps`` (MetaWorld's 500), resets timed with the steps. They are timed in
-turns (stock, fast, fast, stock, ... so that drift on a shared machine hits both alike), and the median of the
-repeats is kept. The run is written to ``benchmarks/results/env_throughput/metaworld_fast_<date>.json``;
+default) and on the ML10 mix (``ML10(fast=False)`` vs ``ML10(fast=True)``, one train task of each of its 10 classes
+in turn, an episode of ``--episode-steps`` each per measurement). Stock and fast envs of a class get the same task
+and the same uniform random actions, reset every ``--episode-steps`` (MetaWorld's 500), resets timed with the
+steps. They are timed in turns (stock, fast, fast, stock, ... so that drift on a shared machine hits both alike),
+and the median of the repeats is kept. The run is written to ``benchmarks/results/env_throughput/metaworld_fast_<date>.json``;
 ``--metaworld-fast-docs RUN_FILE`` writes its section of docs/results.md from such a file::
 
     python benchmarks/env_throughput.py --metaworld-fast --clock cpu --markdown
@@ -594,9 +594,14 @@ class MetaWorldLoop:
 
 
 class ML10MixLoop(MetaWorldLoop):
-    """Steps an ML10 ``MetaWorldEnv`` over one train task of each class in turn, ``episode_steps`` steps per task."""
+    """Steps an ML10 ``MetaWorldEnv`` through one train task of each class in turn, an episode of ``episode_steps`` each.
+
+    ``actions`` holds ``len(tasks) * episode_steps`` actions, so that every measurement covers every class.
+    """
 
     def __init__(self, env: Any, tasks: Sequence[Any], actions: np.ndarray, episode_steps: int) -> None:
+        if len(actions) != len(tasks) * episode_steps:
+            raise ValueError(f"ML10MixLoop needs {len(tasks)} x {episode_steps} actions, got {len(actions)}.")
         super().__init__(env, actions, episode_steps)
         self.tasks = list(tasks)
 
@@ -606,13 +611,13 @@ class ML10MixLoop(MetaWorldLoop):
         start, cpu_start = time.perf_counter(), time.process_time()
         for t, action in enumerate(self.actions):
             if t % episode_steps == 0:
-                env.set_task(tasks[(t // episode_steps) % len(tasks)])
+                env.set_task(tasks[t // episode_steps])
                 env.reset()
             env.step(action)
         return time.perf_counter() - start, time.process_time() - cpu_start
 
 
-def _time_pair(stock: MetaWorldLoop, fast: MetaWorldLoop, steps: int, repeats: int) -> dict[str, dict[str, list[float]]]:
+def _time_pair(stock: MetaWorldLoop, fast: MetaWorldLoop, repeats: int) -> dict[str, dict[str, list[float]]]:
     """Steps/s of each repeat, wall and CPU, timed in turns: stock, fast, fast, stock, stock, fast, ..."""
     rates: dict[str, dict[str, list[float]]] = {name: {"wall": [], "cpu": []} for name in ("stock", "fast")}
     for loop in (stock, fast):  # warm-up: first-call costs (fast classes, caches) left out
@@ -623,8 +628,8 @@ def _time_pair(stock: MetaWorldLoop, fast: MetaWorldLoop, steps: int, repeats: i
         order = (("stock", stock), ("fast", fast)) if repeat % 2 == 0 else (("fast", fast), ("stock", stock))
         for name, loop in order:
             wall, cpu = loop.time()
-            rates[name]["wall"].append(steps / wall)
-            rates[name]["cpu"].append(steps / max(cpu, 1e-9))
+            rates[name]["wall"].append(len(loop.actions) / wall)
+            rates[name]["cpu"].append(len(loop.actions) / max(cpu, 1e-9))
     return rates
 
 
@@ -650,7 +655,7 @@ def bench_metaworld_fast(
             env.seed(seed)
             loops.append(MetaWorldLoop(env, actions, episode_steps))
         try:
-            rates = _time_pair(loops[0], loops[1], steps, repeats)
+            rates = _time_pair(loops[0], loops[1], repeats)
         finally:
             for loop in loops:
                 loop.close()
@@ -661,14 +666,14 @@ def bench_metaworld_fast(
         mix_loops = []
         for fast in (False, True):
             env = ML10(seed=seed, fast=fast)
-            train = env.task_distribution.split("train")
-            first = {}
-            for task in train:
+            first: dict[str, Any] = {}
+            for task in env.task_distribution.split("train"):
                 first.setdefault(task.env_name, task)
+            mix_actions = _actions(env.action_space, len(first) * episode_steps, seed)
             env.reset(seed=seed)
-            mix_loops.append(ML10MixLoop(env, list(first.values()), actions, episode_steps))
+            mix_loops.append(ML10MixLoop(env, list(first.values()), mix_actions, episode_steps))
         try:
-            rates = _time_pair(mix_loops[0], mix_loops[1], steps, repeats)
+            rates = _time_pair(mix_loops[0], mix_loops[1], repeats)
         finally:
             for loop in mix_loops:
                 loop.close()
@@ -739,7 +744,8 @@ def metaworld_fast_section(run: dict[str, Any], run_file: str) -> list[str]:
         f"a reset every {run['episode_steps']} steps; stock and fast timed in turns, median of {run['repeats']} repeats, "
         f"by {'CPU time of the process' if clock == 'cpu' else 'wall-clock time'} (the other clock's speed-up beside it). "
         f"ML10 mix: `ML10(fast=False)` vs `ML10(fast=True)`, one train task of each of its 10 classes in turn, "
-        f"an episode each. Load average (1/5/15 min) at start {run['load_start']}, at end {run['load_end']}.",
+        f"an episode of {run['episode_steps']} steps each per measurement. "
+        f"Load average (1/5/15 min) at start {run['load_start']}, at end {run['load_end']}.",
         "",
         format_table(*metaworld_fast_rows(run), markdown=True),
         "",
