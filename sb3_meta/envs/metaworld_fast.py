@@ -11,10 +11,10 @@ spots do the same arithmetic with less Python around it:
 * ``_gripper_caging_reward`` (the base version, where a class does not override it): the same
   expressions on floats instead of small arrays;
 * the class's own methods (``compute_reward``, ``evaluate_state``, ``_get_quat_objects``...) run with
-  two names of their module rebound: ``Rotation`` (SciPy's) to :data:`FAST_ROTATION`, whose
-  ``from_matrix(m).as_quat()`` is :func:`matrix_to_quat`, and ``reward_utils`` (and a directly
-  imported ``tolerance``) to a namespace whose :func:`tolerance` does the ``"long_tail"`` sigmoid on
-  Python floats.
+  three names of their module rebound: ``Rotation`` (SciPy's) to :data:`FAST_ROTATION`, whose
+  ``from_matrix(m).as_quat()`` is :func:`matrix_to_quat`; ``reward_utils`` (and a directly imported
+  ``tolerance``) to a namespace whose :func:`tolerance` does the ``"long_tail"`` sigmoid on Python
+  floats; ``np`` to a namespace whose ``linalg.norm`` is :func:`norm`.
 
 Every replacement computes the same IEEE operations in the same order as the code it replaces, so
 observations, rewards and every ``info`` value are bit-for-bit equal (``tests/test_metaworld_fast.py``
@@ -26,6 +26,11 @@ Nothing in ``metaworld`` is modified: the stock classes and modules stay as they
 and the fast classes are plain subclasses (importable from this module by name, so they pickle).
 :class:`~sb3_meta.envs.metaworld.MetaWorldEnv` uses them unless ``fast=False`` or the environment
 variable ``SB3_META_METAWORLD_FAST=0``.
+
+Upstream, each function here would replace the code it mirrors (``SawyerXYZEnv``'s methods,
+``reward_utils.tolerance``, the env modules' ``Rotation.from_matrix(...).as_quat()`` and
+``np.linalg.norm`` calls); the subclasses and rebound globals are only how sb3_meta uses them
+without editing MetaWorld.
 """
 
 from __future__ import annotations
