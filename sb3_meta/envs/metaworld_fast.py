@@ -430,6 +430,67 @@ def _gripper_caging_reward(
     return caging_and_gripping
 
 
+#: The ufunc that ``np.clip`` ends in for a float array with both bounds (``numpy._core._methods._clip``).
+_UFUNC_CLIP: Any = getattr(getattr(getattr(np, "_core", None), "umath", None), "clip", None)
+
+
+def _clip(a: Any, low: Any, high: Any) -> Any:
+    """``np.clip(a, low, high)``: the ufunc itself for a float array, ``np.clip`` for anything else."""
+    if _UFUNC_CLIP is not None and type(a) is np.ndarray and a.dtype.kind == "f":
+        return _UFUNC_CLIP(a, low, high)
+    return np.clip(a, low, high)
+
+
+#: What ``SawyerXYZEnv.set_xyz_action`` writes to ``data.mocap_quat`` (copied in by MuJoCo's setter).
+_MOCAP_QUAT = np.array([1, 0, 1, 0])
+
+
+def _set_xyz_action(self: Any, action: Any) -> None:
+    """``SawyerXYZEnv.set_xyz_action`` with the clips as ufunc calls."""
+    action = _clip(action, -1, 1)
+    pos_delta = action * self.action_scale
+    new_mocap_pos = self.data.mocap_pos + pos_delta[None]
+    new_mocap_pos[0, :] = _clip(new_mocap_pos[0, :], self.mocap_low, self.mocap_high)
+    self.data.mocap_pos = new_mocap_pos
+    self.data.mocap_quat = _MOCAP_QUAT
+
+
+def _get_obs(self: Any) -> np.ndarray:
+    """``SawyerXYZEnv._get_obs`` with one ``np.concatenate`` (``np.hstack`` of 1-D arrays is one)."""
+    pos_goal = self._get_pos_goal()
+    if self._partially_observable:
+        pos_goal = np.zeros_like(pos_goal)
+    curr_obs = self._get_curr_obs_combined_no_goal()
+    prev_obs = self._prev_obs
+    if curr_obs.ndim == 1 and np.ndim(prev_obs) == 1 and pos_goal.ndim == 1:
+        obs = np.concatenate((curr_obs, prev_obs, pos_goal))
+    else:
+        obs = np.hstack((curr_obs, prev_obs, pos_goal))
+    self._prev_obs = curr_obs
+    return obs
+
+
+def _tcp_center(self: Any) -> np.ndarray:
+    """``SawyerXYZEnv.tcp_center``, the mean of the two fingers' sites, with their ids cached."""
+    data = self.data
+    right, left = _ids(self, "_fast_tcp_site_ids", lambda: (data.site("rightEndEffector").id, data.site("leftEndEffector").id))
+    site_xpos = data.site_xpos
+    return (site_xpos[right] + site_xpos[left]) / 2.0
+
+
+def _set_pos_site(self: Any, name: str, pos: np.ndarray) -> None:
+    """``SawyerXYZEnv._set_pos_site`` with the site ids cached."""
+    assert isinstance(pos, np.ndarray)
+    assert pos.ndim == 1
+    site_ids = self.__dict__.get("_fast_site_ids")
+    if site_ids is None:
+        site_ids = self.__dict__["_fast_site_ids"] = {}
+    site_id = site_ids.get(name)
+    if site_id is None:
+        site_id = site_ids[name] = self.data.site(name).id
+    self.data.site_xpos[site_id] = pos[:3]
+
+
 def _stock_base() -> Any:
     from metaworld.sawyer_xyz_env import SawyerXYZEnv
 
@@ -437,7 +498,11 @@ def _stock_base() -> Any:
 
 
 #: SawyerXYZEnv methods replaced in a fast class unless the env class overrides them itself.
-_BASE_OVERRIDES: dict[str, Callable[..., Any]] = {
+_BASE_OVERRIDES: dict[str, Any] = {
+    "set_xyz_action": _set_xyz_action,
+    "_get_obs": _get_obs,
+    "tcp_center": property(_tcp_center, doc=_tcp_center.__doc__),
+    "_set_pos_site": _set_pos_site,
     "touching_object": _touching_object,
     "_get_curr_obs_combined_no_goal": _get_curr_obs_combined_no_goal,
     "_gripper_caging_reward": _gripper_caging_reward,
