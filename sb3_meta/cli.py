@@ -55,7 +55,7 @@ def demo(args: argparse.Namespace) -> int:
         env,
         meta_batch_size=meta_batch_size,
         episodes_per_task=episodes,
-        inner_lr=0.1,
+        inner_lr=0.5,  # MAML's released point script (maml_trpo_point.py); tested at 0.5, then 0.25
         target_kl=0.01,
         hvp_subsample=args.hvp_subsample,
         policy_kwargs={"net_arch": [100, 100], "activation_fn": th.nn.ReLU},
@@ -82,7 +82,7 @@ def demo(args: argparse.Namespace) -> int:
     print(
         f"\nReturn on {len(goals)} held-out goals: {after.mean_return(0):.2f} before adaptation, "
         + ", ".join(f"{after.mean_return(k):.2f} after {k} step{'s' if k > 1 else ''}" for k in (1, 2, 3))
-        + " (MAML paper, Table 4, after 500 iterations: -40.41 / -11.68 / -3.33 / -3.23)."
+        + " (MAML paper, Table 4: -40.41 / -11.68 / -3.33 / -3.23; MAML's released script trains 100 iterations)."
     )
     if args.plot:
         from sb3_meta.envs.navigation import plot_navigation_trajectories

@@ -133,13 +133,14 @@ def _non_default_arguments(tmp_path) -> dict[type, dict[str, Any]]:
         "propensity_use_observations": True,
         "proximal_coef": 0.25,
         "normalize_beta": True,
+        "gru_backend": "native",
         "n_envs": 3,
     }
     return {MetaTRPO: {**maml, **trpo}, MetaPPO: {**maml, **ppo}, MQL: mql}
 
 
 #: arguments that are not settings of the model (or are checked elsewhere)
-_NOT_SETTINGS = {"self", "policy", "env", "device", "_init_setup_model", "adapt"}
+_NOT_SETTINGS = {"self", "policy", "env", "device", "_init_setup_model"}
 #: what the model keeps of an argument where it is not the argument itself
 _STORED = {"inner_loss_weights": [0.25, 0.75]}
 
