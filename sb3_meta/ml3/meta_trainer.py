@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 import torch as th
-from tqdm.auto import tqdm
+from tqdm import tqdm  # the console bar: tqdm.auto warns in a notebook without ipywidgets
 
 from sb3_meta.common.checks import check_count, check_number, finite_update
 from sb3_meta.common.maml.functional import sgd_step

@@ -27,7 +27,7 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.policies import ActorCriticPolicy
-from tqdm.auto import tqdm
+from tqdm import tqdm  # the console bar: tqdm.auto warns in a notebook without ipywidgets
 
 from sb3_meta.common.buffers import Episode, EpisodeBatch, collect_episodes
 from sb3_meta.common.checks import check_count, check_number, finite_update
