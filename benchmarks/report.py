@@ -319,6 +319,7 @@ def navigation_section(runs: list[dict[str, Any]]) -> str:
             "",
             f"![exact vs sub-sampled HVPs]({pathlib.Path(image).relative_to('docs')})",
         ]
+    lines += _released_reading(groups)
     differences = []  # (0.8 - 0.5) after 1 step, and after 2 steps with selected step sizes, per seed
     for factor in (r for r in main_runs if r["algo"] == "meta_trpo_ls08" and r["eval"]):
         reference = next((r for r in main_runs if r["algo"] == "meta_trpo" and r["seed"] == factor["seed"]), None)
@@ -344,6 +345,35 @@ def navigation_section(runs: list[dict[str, Any]]) -> str:
             "outer step fall back to the half step (see the HalfCheetah section).",
         ]
     return "\n".join(lines)
+
+
+def _released_reading(groups: dict[str, list[dict[str, Any]]]) -> list[str]:
+    """The reading of the released-setting plans against the paper text's runs, every number from the eval files."""
+
+    def means(algo: str) -> np.ndarray | None:
+        done = [r for r in groups.get(algo, []) if r["eval"]]
+        return np.mean([_row(r["eval"]["paper"], "return_mean") for r in done], axis=0) if done else None
+
+    lines = []
+    for released, text, name in (
+        ("navigation_maml_released", "meta_trpo", "MAML"),
+        ("navigation_anil_released", "anil_trpo", "ANIL"),
+    ):
+        new, old = means(released), means(text)
+        if new is None or old is None:
+            continue
+        seeds = [r for r in groups[released] if r["eval"]]
+        ratio = np.mean([r["env_steps"] for r in groups[text]]) / np.mean([r["env_steps"] for r in seeds])
+        per_seed = ", ".join(f"{_row(r['eval']['paper'], 'return_mean')[2]:.2f}" for r in seeds)
+        gap = ", ".join(f"{new[k] - PAPER[k]:+.2f}" for k in ADAPT_STEPS)
+        lines += [
+            "",
+            f"**{name} at the released setting** (`{released}`, inner step 0.5, 100 iterations, {len(seeds)} seeds; the "
+            "paper protocol): after 0-3 steps " + " / ".join(f"{v:.2f}" for v in new) + " against the paper text's "
+            "setting (inner step 0.1, 500 iterations) " + " / ".join(f"{v:.2f}" for v in old) + f", with {ratio:.0f}x fewer "
+            f"env steps. Ours minus Table 4 after 0-3 steps: {gap}; after 2 steps per seed: {per_seed}.",
+        ]
+    return lines
 
 
 def draw_seed_curves(ax: Any, runs: list[tuple[np.ndarray, np.ndarray, np.ndarray]], label: str) -> None:

@@ -12,9 +12,11 @@
 # thesis = K. Saitas Zarkias, "Insights into Model-Agnostic Meta-Learning on Reinforcement Learning Tasks", master's thesis, KTH.
 
 sb3_meta/Navigation2D-v0:
-  # MAML: 500 meta-iterations of 20 tasks x 20 episodes, H = 100 -> 500 x 20 x 20 x 100 x 2. Episodes that reach
-  # the goal end early, so the budget allows somewhat more iterations.
-  n_timesteps: !!float 4e7
+  # MAML's released point script's setting with ANIL's head-only step (the benchmark plan navigation_anil_released):
+  # 100 meta-iterations of 20 tasks x 20 episodes, H = 100, inner step 0.5, tested at 0.5 then 0.25 ->
+  # 100 x 20 x 20 x 100 x 2. (At the MAML paper text's inner step 0.1 and 500 iterations ANIL does worse after two
+  # steps; docs/results.md has both.)
+  n_timesteps: !!float 8e6
   n_envs: 400                    # all 20 x 20 episodes side by side in the native numpy VecEnv
   policy: 'MlpPolicy'
   policy_kwargs: "dict(net_arch=[100, 100], activation_fn=nn.ReLU)"   # MAML: 2 hidden layers of 100 ReLU
@@ -24,19 +26,19 @@ sb3_meta/Navigation2D-v0:
     reward: distance             # MAML's code and Table 4 numbers (see sb3_meta.envs.navigation)
   meta_batch_size: 20            # MAML: 20 tasks per meta-batch for 2D navigation
   episodes_per_task: 20          # MAML: 20 trajectories per inner step
-  inner_lr: 0.1                  # MAML: alpha = 0.1
+  inner_lr: 0.5                  # maml_trpo_point.py: fast_lr 0.5 (test-time: 0.5, then 0.25 = MetaTRPO's α, α/2)
   inner_steps: 1                 # MAML: one policy-gradient step during meta-training
   target_kl: 0.01                # MAML / rllab: TRPO step size (mean KL) 0.01
   gamma: 0.99                    # rllab MAML scripts
   gae_lambda: 1.0                # rllab MAML scripts: Monte-Carlo returns minus the linear feature baseline
   callback:
-    # MAML Table 4's protocol, logged as eval/return_<k>_steps every 50 meta-iterations: 40 held-out goals,
+    # MAML Table 4's protocol, logged as eval/return_<k>_steps every 25 meta-iterations: 40 held-out goals,
     # 0 to 3 inner steps (the paper reports -40.41 / -11.68 / -3.33 / -3.23).
     - sb3_meta.MetaEvalCallback:
         n_tasks: 40
         adapt_steps: [0, 1, 2, 3]
         batch_timesteps: 4000          # per goal and step, MAML's sampler (the paths of a 4,000-step batch)
-        eval_freq: 50
+        eval_freq: 25
         verbose: 0
 
 sb3_meta/HalfCheetahDir-v0:
