@@ -114,7 +114,7 @@ _SAVER = textwrap.dedent(
     elif kind == "maml":
         save = MetaTRPO("MlpPolicy", env, meta_batch_size=2, episodes_per_task=2, policy_kwargs=tiny).save
     elif kind == "loss":
-        save = RegressionLoss(1, 1, hidden_sizes=(256, 256)).save
+        save = RegressionLoss(1, 1, hidden_sizes=(1024, 1024)).save  # a 4 MB file: a save lasts long enough to be seen
     else:
         normalized = VecNormalize(env)
         save = lambda p: save_vec_normalize(normalized, p)
