@@ -161,26 +161,27 @@ sb3_meta/ML1-push-v3:
         verbose: 0
 
 sb3_meta/ML1-reach-v3:
-  # The thesis ran ML1 on push only; MetaWorld's other two ML1 baselines (reach, pick-place) get its push settings.
-  n_timesteps: !!float 2.4e9     # 3000 iterations x 40 x 20 x 500 x 2 (thesis, push)
-  n_envs: 20                     # not a thesis setting
+  # The benchmark plans ml1_reach_maml / ml1_reach_anil (benchmarks/plans/): 10 goals x 10 episodes per meta-iteration,
+  # inner step 0.1, 20 iterations (the thesis ran ML1 on push only; its push settings are in the push block).
+  n_timesteps: !!float 2e6       # 20 iterations x 10 x 10 x 500 x 2
+  n_envs: 10                     # one sub-env per goal
   policy: 'MlpPolicy'
   policy_kwargs: "dict(net_arch=[100, 100], activation_fn=nn.ReLU)"   # learn2learn's MAML-TRPO policy
   normalize: false               # thesis: no normalisation
   env_kwargs:
     max_episode_steps: 500       # MetaWorld's max_path_length
-  meta_batch_size: 40            # thesis (push)
-  episodes_per_task: 20          # thesis (push)
-  inner_lr: 0.001                # thesis (push)
-  inner_steps: 1                 # thesis (push)
+  meta_batch_size: 10            # the plans'
+  episodes_per_task: 10          # the plans'
+  inner_lr: 0.1                  # the plans' (MAML's)
+  inner_steps: 1
   target_kl: 0.01                # MAML's KL bound (see the push block)
   gamma: 0.99                    # "a high discount factor" (thesis)
   gae_lambda: 1.0                # learn2learn
   callback:
-    - sb3_meta.MetaEvalCallback:   # success on 10 held-out goals (thesis Sec. 4.2.2)
+    - sb3_meta.MetaEvalCallback:   # success on 10 held-out goals before and after one step
         n_tasks: 10
         adapt_steps: [0, 1]
-        eval_freq: 50
+        eval_freq: 10
         verbose: 0
 
 sb3_meta/ML1-pick-place-v3:
