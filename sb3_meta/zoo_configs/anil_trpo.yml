@@ -184,7 +184,7 @@ sb3_meta/ML1-reach-v3:
   meta_batch_size: 10            # the plans'
   episodes_per_task: 10          # the plans'
   inner_lr: 0.1                  # the plans' (MAML's)
-  inner_steps: 1
+  inner_steps: 1                 # the plans' (MAML's)
   target_kl: 0.01                # MAML's KL bound (see the push block)
   gamma: 0.99                    # "a high discount factor" (thesis)
   gae_lambda: 1.0                # learn2learn
