@@ -153,23 +153,21 @@ def _temporaries(folder, name):
 @pytest.mark.parametrize(("kind", "name"), SAVE_PATHS)
 def test_sigkill_during_save_leaves_a_loadable_file(kind, name, tmp_path):
     path = tmp_path / name
-    for _ in range(5):  # a kill that lands between two saves (no temporary left behind) is tried again
+    for _ in range(20):  # a kill that lands between two saves (no temporary left behind) is tried again
         process = subprocess.Popen(
             [sys.executable, "-c", _SAVER, kind, str(path), "100000"], stdout=subprocess.PIPE, text=True, env=_one_thread()
         )
         try:
             assert process.stdout is not None and process.stdout.readline().strip() == "saved"
-            deadline = time.monotonic() + 20
+            deadline = time.monotonic() + 5  # it now saves in a loop: kill when a save is seen under way, else at 5 s
             while not _temporaries(tmp_path, name) and time.monotonic() < deadline:
-                time.sleep(0.0005)  # it now saves in a loop: wait until a save has started
-            started = bool(_temporaries(tmp_path, name))
+                time.sleep(0.0002)
         finally:
             process.send_signal(signal.SIGKILL)
             process.wait(timeout=60)
-        assert started, f"no save to a temporary file within 20 s: {sorted(p.name for p in tmp_path.iterdir())}"
         if _temporaries(tmp_path, name):
             break
-    assert len(_temporaries(tmp_path, name)) == 1, "the kill landed during a save (its temporary is left behind)"
+    assert len(_temporaries(tmp_path, name)) == 1, "no kill of 20 landed during a save (none left its temporary behind)"
     _load(kind, path)  # whole: the previous version
     leftovers = [p.name for p in tmp_path.iterdir() if p.name != name]
     assert all(p.endswith(".tmp") for p in leftovers)  # a killed writer may leave its own temporary, never a bad target
