@@ -548,27 +548,6 @@ METAWORLD_FAST_TARGET = 2.0  # speed-up on push-v3 and on the ML10 mix
 ML10_MIX = "ML10 mix"
 
 
-def _metaworld_task(task_name: str, seed: int) -> Any:
-    """One goal of ``task_name``, drawn as MetaWorld's benchmarks draw theirs (a reset with a free random vector)."""
-    import pickle
-
-    import metaworld
-
-    env_cls = metaworld.ALL_V3_ENVIRONMENTS[task_name]
-    env = env_cls()
-    env._freeze_rand_vec = False
-    env._set_task_called = True
-    state = np.random.get_state()
-    np.random.seed(seed)
-    try:
-        env.reset()
-        data = {"env_cls": env_cls, "rand_vec": env._last_rand_vec, "partially_observable": True}
-    finally:
-        np.random.set_state(state)
-        env.close()
-    return metaworld.Task(env_name=task_name, data=pickle.dumps(data))
-
-
 class MetaWorldLoop:
     """Steps a MetaWorld env (stock or fast class, its task set) through fixed actions, resetting every ``episode_steps``."""
 
@@ -641,12 +620,13 @@ def bench_metaworld_fast(
 
     from sb3_meta.envs.metaworld import ML10
     from sb3_meta.envs.metaworld_fast import fast_env_class
+    from sb3_meta.envs.metaworld_tasks import sample_goals
 
     actions = _actions(metaworld.ALL_V3_ENVIRONMENTS["reach-v3"]().action_space, steps, seed)
     records = []
     for name in classes:
         t0 = time.perf_counter()
-        task = _metaworld_task(name, seed)
+        task = sample_goals(name, 1, seed)[0]
         env_cls = metaworld.ALL_V3_ENVIRONMENTS[name]
         loops = []
         for cls in (env_cls, fast_env_class(env_cls)):

@@ -34,6 +34,7 @@ from sb3_meta.envs.metaworld_fast import (
     norm,
     tolerance,
 )
+from sb3_meta.envs.metaworld_tasks import sample_goals
 
 pytestmark = [
     pytest.mark.filterwarnings("ignore:.*Box observation space maximum and minimum values are equal.*"),
@@ -253,29 +254,6 @@ def test_fast_class_made_on_unpickling_by_name() -> None:
 # ---- step for step
 
 
-def _tasks(task_name: str, n: int, seed: int, partially_observable: bool = True) -> list[Any]:
-    """``n`` goals of ``task_name`` drawn as MetaWorld's benchmarks draw them (one reset each, not ML1's hundred).
-
-    ``partially_observable=False`` puts the goal in the observation (MT benchmarks), where the scripted policies read it.
-    """
-    env_cls = metaworld.ALL_V3_ENVIRONMENTS[task_name]
-    env = env_cls()
-    env._freeze_rand_vec = False
-    env._set_task_called = True
-    state = np.random.get_state()
-    np.random.seed(seed)
-    try:
-        tasks = []
-        for _ in range(n):
-            env.reset()
-            data = {"env_cls": env_cls, "rand_vec": env._last_rand_vec, "partially_observable": partially_observable}
-            tasks.append(metaworld.Task(env_name=task_name, data=pickle.dumps(data)))
-    finally:
-        np.random.set_state(state)
-        env.close()
-    return tasks
-
-
 def _assert_same_trajectories(task_name: str, steps: int, scripted_steps: int, episodes: int = 2) -> dict[str, int]:
     """Step stock and fast envs side by side over random, scripted and noisy scripted trajectories.
 
@@ -290,7 +268,7 @@ def _assert_same_trajectories(task_name: str, steps: int, scripted_steps: int, e
     counts = {"success": 0, "grasp_success": 0}
     envs = [stock_cls(), fast_env_class(stock_cls)()]
     try:
-        tasks = _tasks(task_name, 1, seed=1) + _tasks(task_name, 2, seed=2, partially_observable=False)
+        tasks = sample_goals(task_name, 1, seed=1) + sample_goals(task_name, 2, seed=2, partially_observable=False)
         for task_index, (mode, task) in enumerate(zip(("random", "scripted", "noisy"), tasks)):
             for env in envs:
                 env.set_task(task)

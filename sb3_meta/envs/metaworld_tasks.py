@@ -35,6 +35,7 @@ __all__ = [
     "import_metaworld",
     "metaworld_task_name",
     "metaworld_task_names",
+    "sample_goals",
 ]
 
 METAWORLD_INSTALL_HINT = "pip install sb3_meta[metaworld]"
@@ -222,6 +223,31 @@ def _check_task_name(benchmark: str, task_name: str | None) -> str:
         if close:
             problem += f" (did you mean {close[0]!r}?)"
     raise ValueError(f"{problem}: accepted names are {', '.join(names)}.")
+
+
+def sample_goals(task_name: str, n: int, seed: int, partially_observable: bool = True) -> list[Any]:
+    """``n`` goals of ``task_name`` as ``metaworld.Task`` s, drawn as MetaWorld's benchmarks draw them (one reset with
+    a free random vector each, under numpy's global generator seeded with ``seed``, which is restored afterwards).
+
+    :param partially_observable: hide the goal (ML benchmarks); ``False`` puts it in the observation (MT benchmarks)
+    """
+    metaworld = import_metaworld()
+    env_cls = metaworld.ALL_V3_ENVIRONMENTS[_check_task_name("ML1", task_name)]
+    env = env_cls()
+    env._freeze_rand_vec = False
+    env._set_task_called = True
+    state = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        goals = []
+        for _ in range(n):
+            env.reset()
+            data = {"env_cls": env_cls, "rand_vec": env._last_rand_vec, "partially_observable": partially_observable}
+            goals.append(metaworld.Task(env_name=task_name, data=pickle.dumps(data)))
+    finally:
+        np.random.set_state(state)
+        env.close()
+    return goals
 
 
 def get_benchmark(name: str, task_name: str | None = None, seed: int | None = None) -> Any:
